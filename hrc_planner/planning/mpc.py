@@ -89,6 +89,7 @@ class MpcResult:
     solve_ms: float
     min_operator_distance: float  # predicted, linearised at the solution's knots [m]
     max_slack: float
+    max_static_slack: float = 0.0  # of the static-scene rows alone [m]
 
 
 def _Stack(rows: list, n: int) -> np.ndarray:
@@ -228,6 +229,9 @@ def SolveMpc(
         # Linearised operator distance at the solution: d(qbar) + g.(q - qbar) = margin + residual.
         residual = np.einsum("ij,ij->i", A_all[op], q_sol[ks[op]]) - lb_all[op]
         min_op = float(config.d_safe + residual.min())
+    static_slack = 0.0
+    if slack_vars is not None and (~op).any():
+        static_slack = float(result.GetSolution(slack_vars)[~op].max())
     ok = max_slack <= config.slack_tolerance
-    return MpcResult(q_sol, ok, "ok" if ok else "separation_violated", solve_ms, min_op, max_slack)
+    return MpcResult(q_sol, ok, "ok" if ok else "separation_violated", solve_ms, min_op, max_slack, static_slack)
 

@@ -302,7 +302,7 @@ def MakeHrcStation(
         operator_claim_radius=pl.operator_claim_radius, velocity_scale=pl.velocity_scale,
         acceleration_scale=pl.acceleration_scale, pregrasp_distance=pl.pregrasp_distance,
         lift_distance=pl.lift_distance, grip_force_n=ctrl.grip_force_n,
-        timing_backend=pl.timing_backend,
+        timing_backend=pl.timing_backend, mode=pl.mode,
     )  # fmt: skip
     crate_top = np.asarray(scenario.crate.xyz, dtype=float)
     X_WDrop = RigidTransform(RotationMatrix.MakeXRotation(np.pi), crate_top + [0, 0, 0.12])

@@ -1,0 +1,304 @@
+"""The planner against operator reaches, in a kinematic closed loop, and a from-scratch baseline.
+
+    .venv/bin/python bench/planner.py [--scenes 200] [--seed 0] [--baseline-scenes 4]
+
+Each scene is seeded: a picking operator (its own seed, anthropometry of the default preset)
+reaches for a mushroom of the default workcell; the robot starts halfway between its home pose and
+the pre-grasp of a random reachable mushroom (perturbed by up to 0.1 rad per joint). Even scenes
+run the planner in "co_picking" mode against a synthetic minimum-jerk reach of the right hand
+(`MinimumJerkReach`: a random reachable mushroom, random start 1-2 s and duration 1.2-2.2 s,
+the hand ending on the far side of the stipe from the robot's best grasp; the operator detaches
+the mushroom 1 s after arriving). Odd scenes run "independent" mode against the picking
+operator of the default preset (`PickingOperator`, own seed), which walks from the far end of
+its walk range (ending 0.64 m from the robot's base) and picks any mushroom; the robot picks
+another. The planner is driven by
+`KinematicLoop` (the arm follows the commanded plan exactly, no physics), with the operator's
+TRUE future as its prediction (exact prediction), and the separation is measured against the
+operator's TRUE motion every 20 ms with the robot's collision spheres.
+
+Metrics: success (co-picking: the robot grips the operator's target before it is detached;
+independent: the robot grips a mushroom the operator does not take), contact-free rate,
+minimum separation, meeting-time error (co-picking: the gripper reaching its grasp vs the
+operator's grip event), and replanning times. The baseline (`planning/kto_baseline.py`,
+Drake's KinematicTrajectoryOptimization solved from scratch) replans the same first approach of
+the first `--baseline-scenes` co-picking scenes at a few ticks. The last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import time
+
+import numpy as np
+
+
+class MinimumJerkReach:
+    """A synthetic operator for the co-picking scenes: the right hand makes one minimum-jerk
+    reach to the far side of a mushroom's stipe (seen from the robot's grasp), grips it at
+    `t_arrive`, detaches it `hold_s` later and stays; the arm chain moves rigidly with the hand,
+    the shoulder and the trunk stand behind it. Same interface as `PickingOperator` where the
+    bench uses it (`update`, `pose`, `poses`, `current_target`, `reach_start_time`).
+    """
+
+    def __init__(self, target: int, p_grasp, z_grasp, rng, hold_s: float = 1.0):
+        import collections
+
+        from hrc_planner.skeleton.joints import PICKING_21
+
+        self._Event = collections.namedtuple("Event", "kind time mushroom_id")
+        self.current_target = target
+        z = np.asarray(z_grasp, float)
+        zh = np.array([z[0], z[1], 0.0]) / max(np.linalg.norm(z[:2]), 1e-9)
+        up = np.array([0.0, 0.0, 1.0])
+        self.hand_end = np.asarray(p_grasp, float) + 0.14 * z
+        self.hand_start = self.hand_end + rng.uniform(0.2, 0.3) * zh - rng.uniform(0.25, 0.4) * up
+        self.reach_start_time = float(rng.uniform(1.0, 2.0))
+        self.duration = float(rng.uniform(1.2, 2.2))
+        self.t_arrive = self.reach_start_time + self.duration
+        self.t_detach = self.t_arrive + hold_s
+        h = self.hand_end
+        S = h + 0.45 * zh + 0.05 * up
+        J = {n: i for i, n in enumerate(PICKING_21)}
+        base = np.zeros((len(PICKING_21), 3))
+        trunk = S + 0.18 * zh
+        for name, dz in (("pelvis", -0.55), ("spine", -0.35), ("chest", -0.12), ("neck", 0.05), ("head", 0.22)):
+            base[J[name]] = trunk + dz * up
+        base[J["r_shoulder"]] = S
+        base[J["l_shoulder"]] = S + 0.36 * zh
+        for i, name in enumerate(("l_elbow", "l_wrist", "l_hand", "l_fingertip")):
+            base[J[name]] = base[J["l_shoulder"]] - (0.28 + 0.09 * i) * up
+        for side in ("l", "r"):
+            base[J[f"{side}_hip"]] = base[J["pelvis"]] + (0.1 if side == "l" else -0.1) * zh
+            base[J[f"{side}_knee"]] = base[J[f"{side}_hip"]] - 0.45 * up
+            base[J[f"{side}_ankle"]] = base[J[f"{side}_hip"]] - 0.85 * up
+        self._base, self._J, self._up, self._z = base, J, up, z
+        self._events = [self._Event("grip", self.t_arrive, target), self._Event("detach", self.t_detach, target)]
+        self._t = -np.inf
+
+    def _hand(self, t):
+        s = np.clip((t - self.reach_start_time) / self.duration, 0.0, 1.0)
+        return self.hand_start + (10 * s**3 - 15 * s**4 + 6 * s**5) * (self.hand_end - self.hand_start)
+
+    def pose(self, t):
+        P = self._base.copy()
+        h, J, up = self._hand(t), self._J, self._up
+        P[J["r_hand"]] = h
+        P[J["r_wrist"]] = h - 0.05 * up
+        P[J["r_fingertip"]] = h + 0.05 * up
+        P[J["r_elbow"]] = h - 0.28 * up + 0.12 * self._z
+        return P
+
+    def poses(self, times):
+        return np.stack([self.pose(t) for t in np.asarray(times, float)])
+
+    def update(self, t, available):
+        out = [e for e in self._events if self._t < e.time <= t]
+        self._t = t
+        return out
+
+
+def _Percentile(x, q):
+    return float(np.percentile(x, q)) if len(x) else float("nan")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--baseline-scenes", type=int, default=4)
+    parser.add_argument("--max-episode-s", type=float, default=8.0)
+    parser.add_argument("--horizon-s", type=float, default=4.0, help="exact prediction horizon [s]")
+    parser.add_argument("--lead-s", type=float, default=3.0, help="episode start before the reach [s]")
+    parser.add_argument("--verbose", action="store_true", help="print one line per scene")
+    args = parser.parse_args()
+    if args.scenes < 1:
+        parser.error("--scenes must be >= 1")
+
+    from tqdm import tqdm
+
+    from hrc_planner.motion.types import PredictedMotion
+    from hrc_planner.planning.closed_loop import KinematicLoop
+    from hrc_planner.planning.kto_baseline import KtoBaselineConfig, SolveKtoBaseline
+    from hrc_planner.planning.robot_model import SphereCapsuleDistances
+    from hrc_planner.planning.system import ON_BAG, TAKEN_BY_OPERATOR, Mode, PlannerSystem
+    from hrc_planner.sim.scenario import LoadScenario
+    from hrc_planner.sim.station import MakeHrcStation
+    from hrc_planner.skeleton.frame import SkeletonFrame
+    from hrc_planner.skeleton.joints import PICKING_21
+    from hrc_planner.skeleton.picking import PickingOperator
+
+    scenario = LoadScenario()
+    station = MakeHrcStation(scenario)
+    base = station.planner
+    model, body = base.model, base.body
+    context = station.diagram.CreateDefaultContext()
+    gs = station.grasp_source
+    grasps = gs.GetOutputPort("grasp_candidates").Eval(gs.GetMyContextFromRoot(context))
+    caps = gs.GetOutputPort("mushroom_caps").Eval(gs.GetMyContextFromRoot(context))
+    n_mush = len(caps)
+    X_WDrop = model.X_WG(base.q_drop)
+    planners = {}
+    for mode in ("co_picking", "independent"):
+        planners[mode] = PlannerSystem(
+            # The synthetic hand stops 0.14 m beyond the grasp: it reaches within 0.16 m.
+            model, body, dataclasses.replace(base.settings, mode=mode, co_picking_reach_radius=0.16),
+            q_home=base.q_home,
+            X_WDrop=X_WDrop, num_robot_positions=base.nr, finger_indices=base.finger_indices,
+            mushroom_geometries=base.mushroom_geometries,
+        )  # fmt: skip
+    op0 = station.operator
+    # The operator's walk ends 0.64 m from the robot's base: standing closer, its upper arm
+    # sweeps the robot's shoulder links, which no arm motion can clear.
+    # It starts at the far end of its walk range, so the reach is seen (exact prediction) about
+    # as early as the robot needs to be under way.
+    x_min = op0.config.walk_x_range[0]
+    op_cfg = dataclasses.replace(
+        op0.config, walk_x_range=[x_min, 0.1], start_xy=[x_min, op0.config.start_xy[1]]
+    )
+    pc = scenario.predictor
+    horizon = pc.frame_dt * np.arange(1, int(round(args.horizon_s / pc.frame_dt)) + 1)
+    # Co-picking scenes use mushrooms the robot can grasp (from its home pose).
+    reachable = [m for m in range(n_mush) if base._Target(m, grasps, base.q_home) is not None]
+    if not reachable:
+        raise SystemExit("no mushroom of the default workcell is reachable by the robot")
+    rng = np.random.default_rng(args.seed)
+    kin, kctx = model.kinematics, model.plant_context
+
+    results = []
+    replan_ms = []  # the receding-horizon QP of each tick
+    tick_ms = []  # the whole tick (intent, monitor, task logic, IK of a new target, QP)
+    baseline_ms = []
+    baseline_cases = []
+    wall0 = time.perf_counter()
+    for scene in tqdm(range(args.scenes), desc="scenes"):
+        mode = "co_picking" if scene % 2 == 0 else "independent"
+        planner = planners[mode]
+        planner.RestoreScene()
+        available = np.ones(n_mush, bool)
+        if mode == "co_picking":
+            m = reachable[int(rng.integers(len(reachable)))]
+            X = base._Target(m, grasps, base.q_home).X_WG
+            op = MinimumJerkReach(m, X.translation(), X.rotation().col(2), rng)
+        else:
+            op = PickingOperator(op_cfg, op0.targets, op0.approach_dirs, seed=int(rng.integers(1 << 30)))
+        op.update(0.0, available)
+        t_reach = op.reach_start_time if op.reach_start_time is not None else 0.0
+        t0 = round(max(0.0, t_reach - args.lead_s), 1)
+        # The robot waits between home and the pre-grasp of a random reachable mushroom.
+        ready = base._Target(reachable[int(rng.integers(len(reachable)))], grasps, base.q_home).q_pre
+        q0 = 0.5 * (base.q_home + ready) + rng.uniform(-0.1, 0.1, base.n)
+        status = np.full(n_mush, ON_BAG)
+        loop = KinematicLoop(planner, q0)
+        loop.SetInputs(grasps=grasps, caps=caps, status=status)
+        op_target = op.current_target
+        t_grip_op = None
+        gripped_at, arrived_at, robot_target = None, None, None
+        min_sep = np.inf
+        trace = []
+        n_ticks = int(round(args.max_episode_s * base.settings.rate_hz))
+        tick = 1.0 / base.settings.rate_hz
+        for k in range(n_ticks):
+            t = t0 + k * tick
+            for e in op.update(t, status == ON_BAG if mode == "independent" else available & (status == ON_BAG)):
+                if e.kind == "grip" and t_grip_op is None:
+                    t_grip_op = e.time
+                    op_target = e.mushroom_id
+                if e.kind == "detach" and status[e.mushroom_id] == ON_BAG:
+                    status[e.mushroom_id] = TAKEN_BY_OPERATOR
+            times = t + horizon
+            loop.SetInputs(
+                predicted=PredictedMotion(times, op.poses(times), PICKING_21, model="oracle"),
+                skeleton=SkeletonFrame(t, op.pose(t), PICKING_21), status=status.copy(),
+            )  # fmt: skip
+            tick0 = time.perf_counter()
+            plan = loop.Step(t)
+            tick_ms.append(1e3 * (time.perf_counter() - tick0))
+            replan_ms.append(planner.solve_ms[-1])
+            st = loop.state
+            trace.append(f"{t:.1f}:{plan.mode[:2]}{'' if st.target is None else st.target}"
+                         f"{'' if plan.status == 'ok' else '(' + plan.status[:12] + ')'}"
+                         f"{'' if st.intent.target_id is None else '/i' + str(st.intent.target_id)}"
+                         + (f"[{st.tau:.2f}/{st.reference.duration:.2f} r{st.rate:.2f} m{st.meeting_time or 0:.2f}]"
+                            if st.reference is not None else ""))
+            if len(baseline_cases) < args.baseline_scenes * 3 and mode == "co_picking" and st.mode == Mode.APPROACH:
+                if scene // 2 < args.baseline_scenes and st.target_plan is not None:
+                    baseline_cases.append((loop.Commanded(t)[0], st.target_plan.q_pre, times, op.poses(times)))
+            if st.mode == Mode.GRIP and gripped_at is None:
+                gripped_at, robot_target = t, st.target
+            # True separation and arrival along the committed plan until the next tick.
+            for tau in t + np.arange(0.0, tick, 0.02):
+                q = loop.Commanded(tau)[0]
+                kin.SetArmPositions(kctx, q)
+                p_WS, _ = kin.Calc(kctx)
+                a, b, r = body.segments(op.pose(tau))
+                min_sep = min(min_sep, float(SphereCapsuleDistances(p_WS, model.spheres.radius, a, b, r)[0].min()))
+                if arrived_at is None and st.target_plan is not None and st.mode in (Mode.DESCEND, Mode.GRIP):
+                    grasp = model.X_WG(st.target_plan.descend[-1]).translation()  # as the IK reached it
+                    if np.linalg.norm(model.X_WG(q).translation() - grasp) < 0.001:
+                        arrived_at = tau
+            done_co = mode == "co_picking" and gripped_at is not None and status[robot_target] != ON_BAG
+            if done_co or (mode == "independent" and gripped_at is not None):
+                break
+            if mode == "co_picking" and t_grip_op is not None and status[op_target] != ON_BAG and gripped_at is None:
+                break  # the operator detached it before the robot held it
+        if mode == "co_picking":
+            success = gripped_at is not None and robot_target == op_target
+        else:
+            success = gripped_at is not None and robot_target != op.current_target
+        meet_err = None
+        if mode == "co_picking" and success and arrived_at is not None and t_grip_op is not None:
+            meet_err = abs(arrived_at - t_grip_op)
+        if args.verbose:
+            tqdm.write(f"scene {scene} {mode} op_target={op_target} t_grip_op={t_grip_op} robot={robot_target} "
+                       f"gripped={gripped_at} arrived={arrived_at} sep={min_sep:.3f} | " + " ".join(trace))
+        results.append(dict(mode=mode, success=success, contact_free=min_sep > 0.0, min_sep=min_sep,
+                            meet_err=meet_err))  # fmt: skip
+
+    # The baseline: a full trajectory optimisation from scratch on the same problems.
+    cfg = KtoBaselineConfig(d_safe=base.settings.d_safe)
+    baseline_ok = 0
+    for q_start, q_goal, times, poses in tqdm(baseline_cases, desc="baseline"):
+        a, b, r = body.segments(poses)
+        res = SolveKtoBaseline(model, q_start, q_goal, times, a, b, r, cfg)
+        baseline_ms.append(res.solve_ms)
+        baseline_ok += res.success
+    wall = time.perf_counter() - wall0
+
+    def rate(key, sel=lambda r: True):
+        xs = [r[key] for r in results if sel(r)]
+        return float(np.mean(xs)) if xs else float("nan")
+
+    meet = [r["meet_err"] * 1e3 for r in results if r["meet_err"] is not None]
+    rows = [
+        ("scenes (co-picking / independent)", f"{len(results)} ({sum(r['mode'] == 'co_picking' for r in results)} / "
+                                              f"{sum(r['mode'] == 'independent' for r in results)})"),
+        ("success rate (all / co-picking / independent)",
+         f"{rate('success'):.3f} / {rate('success', lambda r: r['mode'] == 'co_picking'):.3f} / "
+         f"{rate('success', lambda r: r['mode'] == 'independent'):.3f}"),
+        ("contact-free rate (true motion)", f"{rate('contact_free'):.3f}"),
+        ("min separation [m]", f"{min(r['min_sep'] for r in results):.3f}"),
+        ("meeting-time error p50 / p90 [ms] (n)", f"{_Percentile(meet, 50):.0f} / {_Percentile(meet, 90):.0f} ({len(meet)})"),
+        ("replan p50 / p99 [ms] (ticks)", f"{_Percentile(replan_ms, 50):.1f} / {_Percentile(replan_ms, 99):.1f} ({len(replan_ms)})"),
+        ("whole tick p50 / p99 [ms] (incl. IK of new targets)", f"{_Percentile(tick_ms, 50):.1f} / {_Percentile(tick_ms, 99):.1f}"),
+        ("baseline replan p50 [ms] (solves, ok)", f"{_Percentile(baseline_ms, 50):.0f} ({len(baseline_ms)}, {baseline_ok})"),
+        ("wall [s]", f"{wall:.0f}"),
+        ("load average (1 min)", f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs"),
+    ]  # fmt: skip
+    width = max(len(k) for k, _ in rows)
+    print(f"hrc_planner planner bench, seed {args.seed}, {platform.processor() or platform.machine()}")
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+    print(json.dumps({
+        "scenes": len(results), "success_rate": rate("success"), "contact_free_rate": rate("contact_free"),
+        "min_separation_m": min(r["min_sep"] for r in results),
+        "meeting_time_error_ms_p50": _Percentile(meet, 50), "replan_ms_p50": _Percentile(replan_ms, 50),
+        "replan_ms_p99": _Percentile(replan_ms, 99), "baseline_replan_ms_p50": _Percentile(baseline_ms, 50),
+    }))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,227 @@
+"""`PlannerSystem` on constructed scenes, driven by `KinematicLoop` with fixed predicted motion."""
+
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from hrc_planner.grasp.types import GraspCandidate
+from hrc_planner.motion.types import PredictedMotion
+from hrc_planner.planning.closed_loop import KinematicLoop
+from hrc_planner.planning.planning_model import PlanningModel
+from hrc_planner.planning.robot_model import SphereCapsuleDistances
+from hrc_planner.planning.system import ON_BAG, Mode, PlannerSettings, PlannerSystem
+from hrc_planner.sim import models as M
+from hrc_planner.skeleton.body import CapsuleBodyModel
+from hrc_planner.skeleton.frame import SkeletonFrame
+from hrc_planner.skeleton.joints import PICKING_21
+
+Q_HOME = np.array([0.0, -0.5, 0.0, -2.2, 0.0, 1.9, 0.785])
+J = {n: i for i, n in enumerate(PICKING_21)}
+
+
+@pytest.fixture(scope="module")
+def model():
+    m = PlanningModel(
+        lambda p: M.AddPanda(p).arm, M.PANDA_ARM_JOINTS, M.PANDA_GRASP_FRAME,
+        finalize_callback=M.ApplyPandaCollisionFilters,
+    )  # fmt: skip
+    m.SetArm(Q_HOME)
+    return m
+
+
+BODY = CapsuleBodyModel()
+
+
+def MakePlanner(model, **settings) -> PlannerSystem:
+    nr = model.plant.num_positions(model.robot)
+    q_drop = Q_HOME + np.array([0.4, 0.2, 0.0, 0.2, 0.0, 0.0, 0.0])
+    return PlannerSystem(
+        model, BODY, PlannerSettings(**settings), q_home=Q_HOME, X_WDrop=model.X_WG(q_drop),
+        num_robot_positions=nr, finger_indices=(nr - 2, nr - 1),
+    )  # fmt: skip
+
+
+def Far() -> np.ndarray:
+    """A skeleton [21, 3] with every joint far from the robot (5 m away)."""
+    return np.tile([-5.0, -5.0, 1.0], (21, 1)) + 0.01 * np.arange(21)[:, None]
+
+
+def Arm(pose: np.ndarray, elbow, wrist, hand, fingertip, shoulder) -> np.ndarray:
+    pose = pose.copy()
+    for name, p in (("r_elbow", elbow), ("r_wrist", wrist), ("r_hand", hand), ("r_fingertip", fingertip),
+                    ("r_shoulder", shoulder)):  # fmt: skip
+        pose[J[name]] = p
+    return pose
+
+
+def Prediction(t, pose_at, horizon_s=4.0, dt=0.04) -> PredictedMotion:
+    times = t + dt * np.arange(int(round(horizon_s / dt)) + 1)
+    return PredictedMotion(times, np.stack([pose_at(tk) for tk in times]), PICKING_21, model="exact")
+
+
+def SphereDistance(model, q, pose) -> float:
+    model.kinematics.SetArmPositions(model.plant_context, q)
+    p_WS, _ = model.kinematics.Calc(model.plant_context)
+    a, b, r = BODY.segments(pose)
+    return float(SphereCapsuleDistances(p_WS, model.spheres.radius, a, b, r)[0].min())
+
+
+def test_separation_holds_where_the_straight_path_hits_the_forearm(model):
+    q_start = Q_HOME + np.array([1.3, 0.3, 0.0, 0.4, 0.0, -0.2, 0.0])
+    mid = 0.5 * (q_start + Q_HOME)
+    p = model.X_WG(mid).translation()
+    base = model.plant.GetFrameByName("panda_link0").CalcPoseInWorld(model.plant_context).translation()
+    u = p - base
+    u[2] = 0.0
+    u /= np.linalg.norm(u)
+    # A vertical forearm where the straight joint-space path home sweeps the gripper; the
+    # upper arm leaves away from the robot, the rest of the body is far away.
+    pose = Arm(Far(), p - [0, 0, 0.13], p + [0, 0, 0.13], p + [0, 0, 0.17], p + [0, 0, 0.23], p - [0, 0, 0.13] + 0.28 * u)
+    straight = min(SphereDistance(model, q, pose) for q in np.linspace(q_start, Q_HOME, 40))
+    assert straight < 0.0  # the straight path hits the forearm
+
+    planner = MakePlanner(model)
+    loop = KinematicLoop(planner, q_start)
+    loop.SetInputs(grasps=[], caps=np.zeros((0, 4)), status=np.zeros(0, int),
+                   predicted=Prediction(0.0, lambda t: pose, horizon_s=20.0),
+                   skeleton=SkeletonFrame(0.0, pose, PICKING_21))  # fmt: skip
+    closest = np.inf
+    for k in range(60):
+        t = 0.1 * k
+        loop.Step(t)
+        for tau in t + np.arange(0.0, 0.1, 0.02):
+            closest = min(closest, SphereDistance(model, loop.Commanded(tau)[0], pose))
+    assert closest > 0.0  # never touches the forearm
+    assert closest > planner.settings.d_stop - 0.02  # and stays about d_stop or more away
+    moved = np.linalg.norm(loop.Commanded(6.0)[0] - q_start)
+    assert moved > 0.3  # it did head home (around the forearm), not freeze
+
+
+def test_infeasible_target_is_given_up_with_a_status(model):
+    planner = MakePlanner(model)
+    loop = KinematicLoop(planner, Q_HOME)
+    unreachable = GraspCandidate(RigidTransform([3.0, 3.0, 3.0]), 0.03, 1.0, 0)
+    loop.SetInputs(grasps=[unreachable], caps=np.array([[3.0, 3.0, 3.0, 0.03]]), status=np.array([ON_BAG]))
+    for k in range(3):
+        plan = loop.Step(0.1 * k)
+    assert 0 in loop.state.failed and loop.state.target is None
+    assert plan.mode == "IDLE" and plan.status.startswith("ok")
+
+
+def test_nan_state_brakes_and_holds(model):
+    planner = MakePlanner(model)
+    loop = KinematicLoop(planner, Q_HOME)
+    loop.SetInputs(grasps=[], caps=np.zeros((0, 4)), status=np.zeros(0, int))
+    loop.Step(0.0)
+    x = np.full(2 * planner.nr, np.nan)
+    planner.GetInputPort("robot_state").FixValue(loop.context, x)
+    loop.state.trajectory = None  # no commanded state to fall back on
+    loop.context.SetTime(0.1)
+    planner.Tick(loop.context)
+    plan = loop.state.plan
+    assert plan.mode == "HOLD" and plan.status == "nan_state"
+
+
+@pytest.mark.parametrize("bad", ["nan", "missing"])
+def test_unusable_prediction_uses_the_last_valid_one_widened_then_holds(model, bad):
+    planner = MakePlanner(model)
+    loop = KinematicLoop(planner, Q_HOME)
+    pose = Far()
+    loop.SetInputs(grasps=[], caps=np.zeros((0, 4)), status=np.zeros(0, int),
+                   skeleton=SkeletonFrame(0.0, pose, PICKING_21))  # fmt: skip
+
+    def Bad(t):
+        p = Prediction(t, lambda _: pose, horizon_s=1.0)
+        if bad == "nan":
+            joints = p.joints.copy()
+            joints[:, J["r_hand"]] = np.nan
+            return PredictedMotion(p.times, joints, PICKING_21)
+        keep = [n for n in PICKING_21 if n != "r_hand"]
+        return PredictedMotion(p.times, p.joints[:, [J[n] for n in keep]], tuple(keep))
+
+    # Without any valid prediction the arm holds.
+    loop.SetInputs(predicted=Bad(0.0))
+    assert loop.Step(0.0).status == "no_prediction" and loop.state.plan.mode == "HOLD"
+    # A valid one, then unusable ones: the last valid prediction stands in, widened...
+    loop.SetInputs(predicted=Prediction(0.1, lambda _: pose, horizon_s=1.0))
+    loop.Step(0.1)
+    valid = loop.state.last_prediction
+    loop.SetInputs(predicted=Bad(0.2))
+    plan = loop.Step(0.2)
+    assert plan.status != "no_prediction" and loop.state.last_prediction is valid
+    times = 0.3 + planner.dt * np.arange(planner.settings.knots + 1)
+    widened, _ = planner._OperatorCapsules(loop.state, loop.context, times)
+    np.testing.assert_array_less(BODY.radii + 0.049, widened.radius)
+    # ... until it is too old: then the arm holds.
+    loop.SetInputs(predicted=Bad(0.8))
+    assert loop.Step(0.8).status == "no_prediction"
+
+
+def _CoPickingScene(model):
+    """Two mushrooms in front of the robot; the operator's right hand reaches for mushroom 1's
+    far side (a minimum-jerk reach ending at T_ARRIVE) and holds there."""
+    q_a = Q_HOME + np.array([-0.35, 0.45, 0.0, 0.55, 0.0, -0.25, 0.0])
+    q_b = Q_HOME + np.array([0.35, 0.45, 0.0, 0.55, 0.0, -0.25, 0.0])
+    X_a, X_b = model.X_WG(q_a), model.X_WG(q_b)
+    grasps = [GraspCandidate(X_a, 0.03, 0.9, 0), GraspCandidate(X_b, 0.03, 0.9, 1)]
+    caps = np.array([[*X_a.translation(), 0.03], [*X_b.translation(), 0.03]])
+    p, z = X_b.translation(), X_b.rotation().col(2)
+    hand_end = p + 0.14 * z  # beyond the stipe, seen from the gripper
+    start = hand_end + np.array([0.0, 0.0, -0.35]) + 0.25 * z
+    t0, T = 1.0, 2.2
+
+    def pose_at(t):
+        s = np.clip((t - t0) / T, 0.0, 1.0)
+        h = start + (10 * s**3 - 15 * s**4 + 6 * s**5) * (hand_end - start)
+        return Arm(Far(), h - [0, 0, 0.30] + 0.15 * z, h - [0, 0, 0.05], h, h + [0, 0, 0.05], h - [0, 0, 0.3] + 0.4 * z)
+
+    return grasps, caps, pose_at, t0 + T, X_b
+
+
+def test_co_picking_meets_the_operators_target_at_the_predicted_arrival(model):
+    grasps, caps, pose_at, t_arrive, X_b = _CoPickingScene(model)
+    planner = MakePlanner(model, mode="co_picking", co_picking_reach_radius=0.16)
+    loop = KinematicLoop(planner, Q_HOME)
+    loop.SetInputs(grasps=grasps, caps=caps, status=np.array([ON_BAG, ON_BAG]))
+    arrived, targets = None, set()
+    for k in range(60):
+        t = 0.1 * k
+        loop.SetInputs(predicted=Prediction(t, pose_at), skeleton=SkeletonFrame(t, pose_at(t), PICKING_21))
+        loop.Step(t)
+        if loop.state.target is not None:
+            targets.add(loop.state.target)
+        grasp = None
+        if loop.state.target_plan is not None:  # the grasp as the planner's IK reached it
+            grasp = model.X_WG(loop.state.target_plan.descend[-1]).translation()
+            assert np.linalg.norm(grasp - X_b.translation()) < 0.004  # the IK box: 2 mm per axis
+        for tau in t + np.arange(0.0, 0.1, 0.01):
+            q = loop.Commanded(tau)[0]
+            if arrived is None and grasp is not None and np.linalg.norm(model.X_WG(q).translation() - grasp) < 0.001:
+                arrived = tau
+            assert SphereDistance(model, q, pose_at(tau)) > 0.0
+        if loop.state.mode == Mode.GRIP:
+            break
+    assert targets == {1}  # the operator's target, never the other one
+    assert loop.state.mode == Mode.GRIP  # holds the stipe for the operator
+    assert arrived is not None and abs(arrived - t_arrive) < 0.15
+
+
+def test_co_picking_grasp_side_is_away_from_the_arm():
+    from hrc_planner.planning.rendezvous import OrderGraspsAwayFrom
+
+    R = RotationMatrix.MakeFromOneVector([1.0, 0.0, 0.0], 2)  # approach along +x
+    near = GraspCandidate(RigidTransform(R, [0.0, 0.0, 0.0]), 0.03, 1.0, 0)  # gripper at -x
+    far = GraspCandidate(RigidTransform(RotationMatrix.MakeFromOneVector([-1.0, 0.0, 0.0], 2), [0.0, 0.0, 0.0]),
+                         0.03, 0.5, 0)  # fmt: skip
+    # The arm comes from -x: the gripper goes on the +x side even with lower quality.
+    assert OrderGraspsAwayFrom([near, far], np.array([-0.3, 0.0, 0.0]))[0] is far
+    assert OrderGraspsAwayFrom([near, far], None)[0] is near
+
+
+def test_settings_reject_unknown_mode():
+    with pytest.raises(ValueError, match="mode"):
+        PlannerSettings(mode="dance")
+    with pytest.raises(ValueError, match="hand_allowance"):
+        PlannerSettings(hand_allowance=0.5)
+
