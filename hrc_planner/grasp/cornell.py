@@ -147,9 +147,6 @@ def find_samples(folder: Path, require_labels: bool = True) -> list[CornellSampl
 
 def default_data_dir() -> Path:
     """$HRC_DATA_DIR, else <repo>/../shared/data."""
-    import os
+    from hrc_planner.paths import DefaultDataRoot
 
-    env = os.environ.get("HRC_DATA_DIR")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2].parent / "shared" / "data"
+    return DefaultDataRoot()

@@ -21,14 +21,12 @@ import numpy as np
 import yaml
 
 from hrc_planner.motion.data import MotionWindows, Protocol
+from hrc_planner.paths import DefaultDataRoot
 
 
 def default_data_root() -> Path:
     """`$HRC_DATA_DIR`, else `<repo>/../shared/data`."""
-    env = os.environ.get("HRC_DATA_DIR")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2].parent / "shared" / "data"
+    return DefaultDataRoot()
 
 
 @dataclass

@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field, fields, replace
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
 from hrc_planner.skeleton.body import Anthropometry
 from hrc_planner.skeleton.joints import PICKING_21
+from hrc_planner.skeleton.mocap_reach import ChordFrame
 
 PHASES: tuple[str, ...] = ("idle", "walk", "reach", "grip", "twist", "carry", "place", "return")
 EVENT_KINDS: tuple[str, ...] = ("reach_start", "grip", "detach", "place")
@@ -167,6 +168,9 @@ class OperatorConfig:
         lean_max: maximum forward trunk lean [rad]; lean_extra: lean added beyond the
             minimum that reaches [rad]; twist_gain, max_twist: trunk rotation toward the target.
         reach_fraction: fraction of full arm length the operator reaches to.
+        reach_library: real reach profiles (a `ReachLibrary`); each reach to the pre-grip
+            point takes one (its progress, path offsets and duration, the duration kept
+            within 0.7-1.5 times Fitts' law), in place of the minimum-jerk reach.
         choice_temperature: randomness of the target choice [m of walking/reach cost].
         idle_s: re-check period when nothing is reachable [s].
         seed: seed of all randomness.
@@ -208,6 +212,9 @@ class OperatorConfig:
     choice_temperature: float = 0.1
     idle_s: float = 0.5
     seed: int = 0
+    # Reach profiles from real motion capture (hrc_planner.skeleton.mocap_reach.ReachLibrary):
+    # when given, each reach to the pre-grip point follows one of them (drawn per cycle).
+    reach_library: Optional[Any] = None
 
     def __post_init__(self):
         if self.anthropometry is not None and abs(self.anthropometry.height - self.height) > 1e-9:
@@ -315,6 +322,10 @@ class _Segment:
     gait_dir: tuple = (1.0, 0.0)
     lead_left: bool = True
     foot0: tuple = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    # A reach following a mocap profile: its index in the reach library and the [3, 3] rows
+    # chord, up and side scaled by the chord length, in B (-1: none).
+    mocap: int = -1
+    mocap_axes: tuple = ((0.0,) * 3,) * 3
 
 
 class _Builder:
@@ -328,7 +339,7 @@ class _Builder:
         self.segments: list[_Segment] = []
         self.events: list[OperatorEvent] = []
 
-    def add(self, phase, T, target, end=None, v1=None, bump=None, rest=None):
+    def add(self, phase, T, target, end=None, v1=None, bump=None, rest=None, mocap=None):
         if rest is not None:
             self.rest = rest
         x1 = self.x.copy()
@@ -354,6 +365,8 @@ class _Builder:
             coef[2, _HAND] += 16 * bump / T**2
             coef[3, _HAND] += -32 * bump / T**3
             coef[4, _HAND] += 16 * bump / T**4
+        if mocap is not None:  # (profile index, [3, 3] scaled chord frame)
+            gait["mocap"], gait["mocap_axes"] = int(mocap[0]), tuple(map(tuple, np.asarray(mocap[1], dtype=float)))
         self.segments.append(_Segment(self.t, self.t + T, coef, phase, target, self.arm_right, self.rest, **gait))
         self.t += T
         self.x, self.v, self.a = x1, vv1, np.zeros(_NCH)
@@ -537,6 +550,8 @@ class PickingOperator:
         self._gait_arr = np.array([(s.gait_s0, s.gait_step, s.gait_n, *s.gait_dir) for s in self._segments])
         self._lead_left_arr = np.array([s.lead_left for s in self._segments])
         self._foot0_arr = np.array([s.foot0 for s in self._segments], dtype=float)
+        self._mocap_arr = np.array([s.mocap for s in self._segments], dtype=int)
+        self._mocap_axes_arr = np.array([s.mocap_axes for s in self._segments], dtype=float)
 
     def _index(self, t) -> np.ndarray:
         idx = np.searchsorted(self._t0s, t, side="right") - 1
@@ -551,6 +566,17 @@ class PickingOperator:
         a = np.einsum("tk,tkd->td", _powers(tau, 2), C) if need_acc else None
         # Past a segment's end the state holds (velocity zero only at the plan end).
         past = times > self._t0s[idx] + self._durs[idx]
+        lib = self.config.reach_library
+        mocap = self._mocap_arr[idx] >= 0
+        if lib is not None and mocap.any():  # the real profile's residual from minimum jerk
+            for k in np.unique(self._mocap_arr[idx][mocap]):
+                sel = np.flatnonzero(mocap & (self._mocap_arr[idx] == k))
+                dur = self._durs[idx[sel]]
+                u = tau[sel] / np.maximum(dur, 1e-9)
+                r, dr = lib.Offset(int(k), u)
+                F = self._mocap_axes_arr[idx[sel]]  # [n, 3, 3]
+                x[sel, _HAND] += np.einsum("ni,nij->nj", r, F)
+                v[sel, _HAND] += np.einsum("ni,nij->nj", dr, F) / np.maximum(dur, 1e-9)[:, None]
         v[past] = 0.0
         if a is not None:
             a[past] = 0.0
@@ -862,8 +888,14 @@ class PickingOperator:
         u = _unit(pre - b.x[_HAND], np.array([1.0, 0.0, 0.0]))
         perp = perp - np.dot(perp, u) * u + np.array([0.0, 0.0, 0.5])
         bump = cfg.path_jitter * D1 * perp / max(np.linalg.norm(perp), 1e-9) if D1 > 1e-3 else None
+        mocap = None
+        lib = cfg.reach_library
+        if lib is not None and len(lib) and D1 > 1e-3:
+            k = int(self._rng.integers(len(lib)))
+            T1 = float(np.clip(lib.durations[k] / cfg.speed, 0.7 * T1, 1.5 * T1))
+            mocap, bump = (k, D1 * ChordFrame(pre - b.x[_HAND], np.array([0.0, 0.0, 1.0]))), None
         b.add("reach", T1, i, end={"hand": pre, "hdir": hd, "trunk": posture}, v1={"hand": v_via},
-              bump=bump, rest=False)  # fmt: skip
+              bump=bump, rest=False, mocap=mocap)  # fmt: skip
         b.add("reach", T2, i, end={"hand": g})
         b.event("grip", i)
         b.add("grip", max(self._jit(cfg.grip_dwell_s), 1e-3), i)
