@@ -25,6 +25,7 @@ _COMMAND_MODULES = (
     "hrc_planner.motion.commands",
     "hrc_planner.grasp.commands",
     "hrc_planner.tuning.commands",
+    "hrc_planner.study.commands",
 )
 
 for _name in _COMMAND_MODULES:

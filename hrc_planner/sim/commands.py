@@ -33,11 +33,14 @@ def simulate(
     meshcat: MeshcatMode = typer.Option(
         MeshcatMode.html, "--meshcat", help="live: serve while running; html: save a replay; off."
     ),
+    policy: Optional[str] = typer.Option(
+        None, "--policy", help="Collaboration policy: manual, reactive, constant_velocity, astgcn or oracle."
+    ),
     json_output: bool = typer.Option(False, "--json", help="Print the metrics as one JSON line last."),
 ) -> None:
     """Run the closed loop of a scenario and print its metrics."""
     from hrc_planner.sim.run import Simulate, WriteRunOutputs
-    from hrc_planner.sim.scenario import LoadScenario, ScenarioError
+    from hrc_planner.sim.scenario import ApplyPolicy, LoadScenario, ScenarioError, SeedScenario
 
     try:
         sc = LoadScenario(filename=scenario, scenario_name=scenario_name, scenario_text=scenario_text)
@@ -45,9 +48,13 @@ def simulate(
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2)
     if seed is not None:
-        sc.random_seed = seed
-        sc.mushrooms.seed = seed
-        sc.operator.seed = seed + 1
+        sc = SeedScenario(sc, seed)
+    if policy is not None:
+        try:
+            sc = ApplyPolicy(sc, policy)
+        except ScenarioError as e:
+            typer.echo(f"error: {e}", err=True)
+            raise typer.Exit(2)
     if duration is not None and duration < 0:
         typer.echo("error: --duration must be >= 0", err=True)
         raise typer.Exit(2)

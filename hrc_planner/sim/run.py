@@ -60,6 +60,17 @@ class RunMetrics:
     wall_s: float = 0.0
     replay: Optional[str] = None
     seed: int = 0
+    # The collaboration study's measures (docs/metrics.md).
+    policy: str = ""
+    throughput_per_min: float = 0.0  # mushrooms in either crate per minute (operator + robot)
+    mushroom_cycle_time_s: Optional[float] = None  # mean over every completed pick, both agents
+    operator_cycle_time_s: Optional[float] = None  # mean operator cycle: reach start -> placed
+    # Mean time from the start of an operator reach until the robot is next at a
+    # pre-configured grasp (pre-grasp pose, grasp angle and opening set); None without robot.
+    interaction_delay_s: Optional[float] = None
+    interaction_delays: int = 0  # reaches that gave an interaction delay
+    robot_idle_s: float = 0.0  # time the robot waited (IDLE or HOLD) [s]
+    safety_stops: int = 0  # protective stops: episodes of evasion or separation-monitor stops
 
 
 class WorldManager:
@@ -92,6 +103,14 @@ class WorldManager:
         self._in_contact = False
         self.holds = 0
         self.step = 0.02
+        self.robot_idle_s = 0.0
+        self.safety_stops = 0
+        self._stopped = False
+        self._last_mode = None
+        self.preconfigured_at: list[float] = []  # robot at a pre-configured grasp (-> DESCEND)
+        self.reach_onsets: list[float] = []  # operator reach starts
+        self._operator_reach: dict[int, float] = {}
+        self.operator_cycle_times: list[float] = []
         self._last_capsule_d = None
         self.damage_context = station.damage_monitor.GetMyMutableContextFromRoot(root)
         self.finger_bodies = [
@@ -167,6 +186,15 @@ class WorldManager:
         if plan.target_id is not None and plan.target_id != self.last_target:
             self.targeted_at.setdefault(plan.target_id, t)
         self.last_target = plan.target_id
+        if plan.mode in ("IDLE", "HOLD"):
+            self.robot_idle_s += self.step
+        stopped = plan.mode == "EVADE" or plan.status == "ok_ssm_too_close"
+        if stopped and not self._stopped:
+            self.safety_stops += 1
+        self._stopped = stopped
+        if plan.mode == "DESCEND" and self._last_mode != "DESCEND":
+            self.preconfigured_at.append(t)
+        self._last_mode = plan.mode
         # Robot-held mushrooms: released in the crate, or dropped.
         for i in np.flatnonzero(self.status == HELD_BY_ROBOT):
             if plan.mode in ("RELEASE", "IDLE") or plan.target_id != i:
@@ -188,6 +216,9 @@ class WorldManager:
             status = st.operator_source.GetOutputPort("operator_status").Eval(source_ctx)
             for e in status.events[self.n_events:]:
                 i = e.mushroom_id
+                if e.kind == "reach_start":
+                    self.reach_onsets.append(e.time)
+                    self._operator_reach.setdefault(i, e.time)
                 if e.kind == "grip" and self.status[i] == ON_BAG:
                     self.status[i] = TAKEN_BY_OPERATOR
                 elif e.kind == "detach" and self.status[i] == TAKEN_BY_OPERATOR:
@@ -198,6 +229,8 @@ class WorldManager:
                     self.operator_holding = None
                     self._SetCollisions(i, True)
                     self.picked_operator += 1
+                    if i in self._operator_reach:
+                        self.operator_cycle_times.append(e.time - self._operator_reach[i])
                     # Let go just above the crate's rim; it falls onto whatever lies there.
                     rng = np.random.default_rng(i)
                     offset = np.concatenate([rng.uniform([-0.08, -0.05], [0.08, 0.05]), [0.03]])
@@ -327,6 +360,9 @@ def Simulate(
         station.damage_monitor.GetMyContextFromRoot(simulator.get_context())
     )
     op_forces = [c.force_n for c in report.operator_contacts]
+    delays = InteractionDelays(world.reach_onsets, world.preconfigured_at)
+    robot_on = station.planner.settings.enabled
+    cycles = world.cycle_times + world.operator_cycle_times
     return RunMetrics(
         duration_s=duration,
         picked_robot=world.picked_robot,
@@ -353,7 +389,27 @@ def Simulate(
         wall_s=wall,
         replay=replay,
         seed=scenario.random_seed,
+        policy=station.scenario.policy,
+        throughput_per_min=60.0 * (world.picked_robot + world.picked_operator) / duration if duration > 0 else 0.0,
+        mushroom_cycle_time_s=float(np.mean(cycles)) if cycles else None,
+        operator_cycle_time_s=float(np.mean(world.operator_cycle_times)) if world.operator_cycle_times else None,
+        interaction_delay_s=float(np.mean(delays)) if robot_on and delays else None,
+        interaction_delays=len(delays) if robot_on else 0,
+        robot_idle_s=float(world.robot_idle_s),
+        safety_stops=world.safety_stops,
     )
+
+
+def InteractionDelays(reach_onsets, preconfigured_at) -> list[float]:
+    """Per operator reach onset, the time until the robot is next at a pre-configured grasp
+    (onsets after the robot's last one give none) [s]."""
+    arrivals = np.sort(np.asarray(preconfigured_at, dtype=float))
+    out = []
+    for t0 in reach_onsets:
+        k = np.searchsorted(arrivals, t0, side="left")
+        if k < len(arrivals):
+            out.append(float(arrivals[k] - t0))
+    return out
 
 
 def WriteRunOutputs(out_dir: Path, scenario: Scenario, metrics: RunMetrics) -> None:

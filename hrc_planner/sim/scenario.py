@@ -9,6 +9,7 @@ scenario and the dotted key.
 
 # No `from __future__ import annotations`: Drake's yaml_load_typed reads the field types.
 
+import copy
 import dataclasses as dc
 import math
 import typing
@@ -139,6 +140,9 @@ class CrateConfig:
         _check(len(self.size) == 3 and min(self.size) > 0.03, f"{key}.size", "needs 3 sizes > 0.03")
 
 
+ARM_MOTIONS = ("synthetic", "cmu")
+
+
 @dc.dataclass
 class OperatorConfig:
     """The human operator: who, how they move, and how the robot observes them."""
@@ -162,6 +166,23 @@ class OperatorConfig:
     observe_rate_hz: float = 25.0
     noise_std: float = 0.005  # [m]
     occlusion_probability: float = 0.0  # per joint and frame
+    # How the arm reaches: "synthetic" (minimum jerk with a jittered via point) or "cmu" (the
+    # speed profile, path and timing of real arm extensions from the CMU mocap clips under
+    # `mocap_root`, retargeted onto the operator's reach to the shelf).
+    arm_motion: str = "synthetic"
+    # The CMU benchmark folder (with train/<action>/); "" is <data root>/cmu_mocap_convseq2seq
+    # (data root: $HRC_DATA_DIR, else ../shared/data beside the repository).
+    mocap_root: str = ""
+    mocap_actions: list[str] = dc.field(
+        default_factory=lambda: ["basketball", "basketball_signal", "directing_traffic", "soccer"]
+    )
+
+    def ResolvedMocapRoot(self) -> Path:
+        if self.mocap_root:
+            return Path(self.mocap_root).expanduser()
+        from hrc_planner.paths import DefaultDataRoot
+
+        return DefaultDataRoot() / "cmu_mocap_convseq2seq"
 
     def validate(self, key: str) -> None:
         _check(self.height is None or 1.4 <= self.height <= 2.1, f"{key}.height", "in [1.4, 2.1] m")
@@ -177,6 +198,12 @@ class OperatorConfig:
         _check(
             0 <= self.occlusion_probability < 1, f"{key}.occlusion_probability", "in [0, 1)"
         )
+        _check(self.arm_motion in ARM_MOTIONS, f"{key}.arm_motion", f"must be one of {ARM_MOTIONS}")
+        if self.arm_motion == "cmu":
+            root = self.ResolvedMocapRoot()
+            _check((root / "train").is_dir(), f"{key}.mocap_root", f"no train/ folder under {root}")
+            for action in self.mocap_actions:
+                _check((root / "train" / action).is_dir(), f"{key}.mocap_actions", f"no clips for {action!r} in {root}/train")
         self.crate.validate(f"{key}.crate")
 
 
@@ -245,6 +272,7 @@ class PlannerConfig:
     pregrasp_distance: float = 0.09  # approach stand-off along the grasp approach axis [m]
     lift_distance: float = 0.05  # pull-out distance along the stipe axis after gripping [m]
     timing_backend: str = "toppra"  # TOPP-RA backend: "toppra" (package) or "drake"
+    enabled: bool = True  # false: the robot stays at home (the manual policy)
 
     def validate(self, key: str) -> None:
         _check(self.mode in PLANNER_MODES, f"{key}.mode", f"must be one of {PLANNER_MODES}")
@@ -293,6 +321,9 @@ class Scenario:
 
     random_seed: int = 0
     simulation_duration: float = 60.0  # [s]
+    # The collaboration policy (one of POLICIES), which sets the predictor and planner blocks
+    # (see ApplyPolicy); "" keeps those blocks as written.
+    policy: str = ""
     plant_config: MultibodyPlantConfig = dc.field(
         default_factory=lambda: MultibodyPlantConfig(
             time_step=0.002, discrete_contact_approximation="sap"
@@ -319,6 +350,7 @@ class Scenario:
 
     def validate(self) -> None:
         _check(self.simulation_duration >= 0, "simulation_duration", "must be >= 0")
+        _check(self.policy == "" or self.policy in POLICIES, "policy", f"must be one of {POLICIES} or empty")
         _check(
             self.plant_config.time_step > 0, "plant_config.time_step", "must be > 0 (discrete plant)"
         )
@@ -343,6 +375,55 @@ class Scenario:
             if rel:
                 path = ResolveModelPath(rel)
                 _check(path.exists(), key, f"not found: {path}")
+
+
+# Who does what: the operator alone, or the robot beside them planning on the operator's
+# current pose (reactive), on a constant-velocity extrapolation, on the learned predictor, or on
+# the operator's true future (an upper bound).
+POLICIES = ("manual", "reactive", "constant_velocity", "astgcn", "oracle")
+ASTGCN_PICKING_WEIGHTS = "package://hrc_planner/weights/astgcn_picking"
+
+
+def ApplyPolicy(scenario: "Scenario", policy: Optional[str] = None) -> "Scenario":
+    """A copy of `scenario` with its policy (or `policy`, which then becomes the scenario's)
+    applied to the predictor and planner blocks:
+
+    - manual: the robot stays at home (planner.enabled false) and the operator picks the whole
+      shelf (operator.zone_x_max unbounded);
+    - reactive: predictor zero_velocity (the current pose held over the horizon);
+    - constant_velocity, oracle: that predictor;
+    - astgcn: the learned predictor (the picking weights unless astgcn weights are set).
+    """
+    out = copy.deepcopy(scenario)
+    if policy is not None:
+        out.policy = policy
+    p = out.policy
+    if p == "":
+        return out
+    if p not in POLICIES:
+        raise ScenarioError(f"policy: unknown {p!r}; one of {POLICIES}")
+    out.planner.enabled = p != "manual"
+    if p == "manual":
+        out.operator.zone_x_max = math.inf
+    elif p == "reactive":
+        out.predictor.kind = "zero_velocity"
+    elif p == "astgcn":
+        if out.predictor.kind != "astgcn" or not out.predictor.weights:
+            out.predictor.weights = ASTGCN_PICKING_WEIGHTS
+        out.predictor.kind = "astgcn"
+    else:
+        out.predictor.kind = p
+    return out
+
+
+def SeedScenario(scenario: "Scenario", seed: int) -> "Scenario":
+    """A copy of `scenario` with one seed for the mushroom placement (seed), the operator
+    (seed + 1) and the run's noise (seed)."""
+    out = copy.deepcopy(scenario)
+    out.random_seed = int(seed)
+    out.mushrooms.seed = int(seed)
+    out.operator.seed = int(seed) + 1
+    return out
 
 
 def ResolveModelPath(url: str) -> Path:
@@ -464,6 +545,8 @@ def LoadScenario(
             scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
         except (RuntimeError, ValueError, TypeError) as e:
             raise ScenarioError(str(e)) from e
+        scenario.validate()
+        scenario = ApplyPolicy(scenario)
         scenario.validate()
         return scenario
     except ScenarioError as e:

@@ -41,7 +41,7 @@ from hrc_planner.motion.system import MotionPredictorSystem, OraclePredictorSyst
 from hrc_planner.planning.planning_model import PlanningModel
 from hrc_planner.planning.system import ON_BAG, PlannerSettings, PlannerSystem
 from hrc_planner.sim import models as M
-from hrc_planner.sim.scenario import Scenario
+from hrc_planner.sim.scenario import ApplyPolicy, Scenario
 from hrc_planner.sim.workcell import AddWorkcell, SampleMushrooms
 from hrc_planner.skeleton.body import CapsuleBodyModel
 from hrc_planner.skeleton.frame import SkeletonFrame
@@ -124,6 +124,10 @@ def _OperatorConfig(scenario: Scenario):
         changes.update(height=op.height, anthropometry=None)
     if op.speed is not None:
         changes["speed"] = op.speed
+    if op.arm_motion == "cmu":
+        from hrc_planner.skeleton.mocap_reach import LoadCmuReachLibrary
+
+        changes["reach_library"] = LoadCmuReachLibrary(op.ResolvedMocapRoot(), op.mocap_actions)
     return dataclasses.replace(base, **changes)
 
 
@@ -141,6 +145,7 @@ def MakeHrcStation(
         prebuild_callback: called with (builder, parts) before the diagram is built, to add
             and connect more systems.
     """
+    scenario = ApplyPolicy(scenario)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     parser = M.MakeParser(plant)
@@ -303,7 +308,7 @@ def MakeHrcStation(
         operator_claim_radius=pl.operator_claim_radius, velocity_scale=pl.velocity_scale,
         acceleration_scale=pl.acceleration_scale, pregrasp_distance=pl.pregrasp_distance,
         lift_distance=pl.lift_distance, grip_force_n=ctrl.grip_force_n,
-        timing_backend=pl.timing_backend, mode=pl.mode,
+        timing_backend=pl.timing_backend, mode=pl.mode, enabled=pl.enabled,
     )  # fmt: skip
     crate_top = np.asarray(scenario.crate.xyz, dtype=float)
     X_WDrop = RigidTransform(RotationMatrix.MakeXRotation(np.pi), crate_top + [0, 0, 0.12])

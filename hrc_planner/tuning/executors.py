@@ -1,7 +1,9 @@
 """Where evaluations run: in this process, in a local process pool, or on Ray.
 
 Every executor takes a batch of ``(objective, params, seed)`` tasks and yields
-``(position, (value, seconds))`` as each task finishes, in finishing order; the study puts the
+``(position, (value, seconds))`` as each task finishes, in finishing order (``worker``, by
+default `evaluate`, is what runs a task: the collaboration sweep passes one that returns a
+record instead of a float); the study puts the
 results back in batch order before telling the optimiser, so all executors give the same
 trajectory for the same seed. When a task fails, the tasks already running still finish (so the
 study records them) before the first error is raised. Executors are context managers; leaving
@@ -36,9 +38,12 @@ class SequentialExecutor:
 
     name = "sequential"
 
+    def __init__(self, worker: Callable = evaluate) -> None:
+        self.worker = worker
+
     def run(self, tasks: Sequence[Task]) -> Iterator[tuple[int, tuple[float, float]]]:
         for i, (fn, params, seed) in enumerate(tasks):
-            yield i, evaluate(fn, params, seed)
+            yield i, self.worker(fn, params, seed)
 
     def __enter__(self) -> "SequentialExecutor":
         return self
@@ -52,10 +57,11 @@ class ProcessExecutor:
 
     name = "process"
 
-    def __init__(self, workers: int = 2) -> None:
+    def __init__(self, workers: int = 2, worker: Callable = evaluate) -> None:
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.workers = int(workers)
+        self.worker = worker
         self._pool: cf.ProcessPoolExecutor | None = None
 
     def __enter__(self) -> "ProcessExecutor":
@@ -66,7 +72,7 @@ class ProcessExecutor:
     def run(self, tasks: Sequence[Task]) -> Iterator[tuple[int, tuple[float, float]]]:
         if self._pool is None:
             raise RuntimeError("ProcessExecutor must be used as a context manager")
-        futures = {self._pool.submit(evaluate, fn, params, seed): i for i, (fn, params, seed) in enumerate(tasks)}
+        futures = {self._pool.submit(self.worker, fn, params, seed): i for i, (fn, params, seed) in enumerate(tasks)}
         error: BaseException | None = None
         for fut in cf.as_completed(futures):
             if fut.cancelled():
@@ -102,11 +108,12 @@ class RayExecutor:
 
     name = "ray"
 
-    def __init__(self, workers: int = 2, address: str | None = None) -> None:
+    def __init__(self, workers: int = 2, address: str | None = None, worker: Callable = evaluate) -> None:
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.workers = int(workers)
         self.address = address
+        self.worker = worker
         self._owned = False
         self._remote = None
 
@@ -126,7 +133,7 @@ class RayExecutor:
                 pkg = str(pathlib.Path(__file__).resolve().parents[1])
                 ray.init(address=self.address, runtime_env={"py_modules": [pkg]}, log_to_driver=False)
             self._owned = True
-        self._remote = ray.remote(num_cpus=1)(evaluate)
+        self._remote = ray.remote(num_cpus=1)(self.worker)
         return self
 
     def run(self, tasks: Sequence[Task]) -> Iterator[tuple[int, tuple[float, float]]]:
@@ -162,12 +169,12 @@ class RayExecutor:
         self._owned = False
 
 
-def make_executor(name: str, *, workers: int = 2, address: str | None = None):
-    """Executor ``name`` (one of `EXECUTORS`)."""
+def make_executor(name: str, *, workers: int = 2, address: str | None = None, worker: Callable = evaluate):
+    """Executor ``name`` (one of `EXECUTORS`) running tasks with ``worker``."""
     if name == "sequential":
-        return SequentialExecutor()
+        return SequentialExecutor(worker)
     if name == "process":
-        return ProcessExecutor(workers)
+        return ProcessExecutor(workers, worker)
     if name == "ray":
-        return RayExecutor(workers, address)
+        return RayExecutor(workers, address, worker)
     raise ValueError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")

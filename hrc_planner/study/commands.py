@@ -1,0 +1,79 @@
+"""``hrc-planner sweep`` and ``hrc-planner report``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+
+def sweep_command(
+    policies: str = typer.Option(
+        "manual,reactive,constant_velocity,astgcn,oracle", "--policies", help="Comma-separated policies."
+    ),
+    seeds: int = typer.Option(20, "--seeds", help="Seeds 0..N-1 per policy and variation."),
+    seed_start: int = typer.Option(0, "--seed-start", help="First seed."),
+    duration: float = typer.Option(20.0, "--duration", help="Simulated seconds per run."),
+    out: Path = typer.Option(Path("runs/study"), "--out", help="Sweep folder (an existing one is resumed)."),
+    vary: list[str] = typer.Option([], "--vary", help="KEY=V1,V2,... scenario variation (repeatable), e.g. operator.speed=0.8,1.2"),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario file (default: systems/shiitake_bench.yaml)."),
+    scenario_name: Optional[str] = typer.Option(None, "--scenario-name", help="Scenario in the file (default: its first)."),
+    scenario_text: str = typer.Option("{}", "--scenario-text", help="YAML layered over the scenario."),
+    workers: int = typer.Option(2, "--workers", help="Parallel runs (process pool size, or local Ray CPUs)."),
+    ray: bool = typer.Option(False, "--ray", help="Run on Ray (a local instance unless --ray-address)."),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster to join (implies --ray)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object as the last stdout line."),
+) -> None:
+    """Run a grid of closed-loop simulations (policies x seeds x variations), resumable."""
+    from hrc_planner.sim.scenario import ScenarioError
+    from hrc_planner.study.sweep import MakeGrid, ParseVary, RunSweep, Summarise
+
+    if seeds < 1:
+        raise typer.BadParameter(f"must be >= 1, got {seeds}", param_hint="--seeds")
+    if workers < 1:
+        raise typer.BadParameter(f"must be >= 1, got {workers}", param_hint="--workers")
+    try:
+        specs = MakeGrid(
+            [p.strip() for p in policies.split(",") if p.strip()], range(seed_start, seed_start + seeds), duration,
+            ParseVary(vary), scenario_file=str(scenario) if scenario else "", scenario_name=scenario_name,
+            scenario_text=scenario_text,
+        )  # fmt: skip
+        specs[0].Scenario()  # a bad scenario or variation fails here, not in every worker
+        executor = "ray" if (ray or ray_address) else ("process" if workers > 1 else "sequential")
+        records = RunSweep(specs, out, executor=executor, workers=workers, ray_address=ray_address)
+    except (ValueError, ScenarioError) as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from None
+    summary = Summarise(records)
+    if as_json:
+        typer.echo(json.dumps(summary))
+        return
+    typer.echo(f"{summary['runs']} runs in {out}")
+    for p, m in summary["policies"].items():
+        typer.echo(f"  {p}: " + ", ".join(f"{k} {v:.3g}" if v is not None else f"{k} n/a" for k, v in m.items()))
+
+
+def report_command(
+    folder: Path = typer.Argument(..., help="A sweep folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object as the last stdout line."),
+) -> None:
+    """Write the sweep's report: a markdown table (means, 95 % CIs) and PNG plots."""
+    from hrc_planner.study.report import WriteReport
+
+    try:
+        result = WriteReport(folder)
+    except (ValueError, FileNotFoundError) as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from None
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    typer.echo(Path(result["report"]).read_text())
+    typer.echo(f"plots: {', '.join(result['plots'])}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("sweep")(sweep_command)
+    app.command("report")(report_command)
