@@ -22,7 +22,7 @@
     seed: 0
   crate:
     xyz: [1.20, -0.45, 0.55]
-  operator:
+  operator: &operator
     enabled: true
     preset: medium
     seed: 1
@@ -55,7 +55,7 @@
     horizon: 25
   grasp:
     kind: oracle
-  planner:
+  planner: &planner
     mode: independent
     rate_hz: 10.0
     knots: 8
@@ -81,3 +81,26 @@ learned_grasps:
     kind: grconvnet
     rate_hz: 2.0
     weights: package://hrc_planner/weights/grconvnet_rgbd
+
+# The operator's reaches follow real arm extensions from the CMU mocap clips (speed profile,
+# path and timing), read from ../shared/data/cmu_mocap_convseq2seq (or operator.mocap_root).
+real_operator_motion:
+  <<: *defaults
+  operator:
+    <<: *operator
+    arm_motion: cmu
+
+# The robot goes for the mushroom the operator's hand is heading for, arrives at its grasp on
+# the side away from the hand when the hand does, and holds the stipe while the operator cuts.
+co_picking:
+  <<: *defaults
+  planner:
+    <<: *planner
+    mode: co_picking
+
+# The robot meets the operator's resting hand to take a picked mushroom to its crate.
+handover:
+  <<: *defaults
+  planner:
+    <<: *planner
+    mode: handover

@@ -125,3 +125,23 @@ def test_cmu_library_and_an_operator_that_follows_it():
     assert len(grips["cmu"]) >= 2
     # the real profiles change the reaches (same targets, different paths and speeds)
     assert np.linalg.norm(paths["cmu"] - paths["synthetic"], axis=1).max() > 0.05
+
+
+def test_scenario_errors_name_the_mocap_keys(tmp_path):
+    from hrc_planner.sim.scenario import LoadScenario, ScenarioError
+
+    with pytest.raises(ScenarioError, match="operator.mocap_root"):
+        LoadScenario(scenario_text=f"{{operator: {{arm_motion: cmu, mocap_root: '{tmp_path}'}}}}")
+    with pytest.raises(ScenarioError, match="operator.arm_motion"):
+        LoadScenario(scenario_text="{operator: {arm_motion: dance}}")
+
+
+@needs_cmu
+def test_real_operator_motion_scenario_builds():
+    from hrc_planner.sim.scenario import LoadScenario
+    from hrc_planner.sim.station import _OperatorConfig
+
+    sc = LoadScenario(scenario_name="real_operator_motion")
+    with pytest.raises(Exception):
+        LoadScenario(scenario_text="{operator: {arm_motion: cmu, mocap_actions: [washwindow_dance]}}")
+    assert len(_OperatorConfig(sc).reach_library) >= 20

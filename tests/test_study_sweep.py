@@ -166,3 +166,5 @@ def test_killed_sweep_resumes_only_missing_runs(tmp_path):
     records = RunSweep(MakeGrid(["manual", "reactive"], range(2), 2.0), out, executor="sequential",
                        progress=False, on_record=lambda r: new.append(r["run_id"]))  # fmt: skip
     assert new == [] and len(records) == 4
+    with pytest.raises(ValueError, match="different spec"):  # same ids, other duration
+        RunSweep(MakeGrid(["manual"], range(1), 3.0), out, executor="sequential", progress=False)

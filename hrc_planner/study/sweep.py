@@ -253,6 +253,14 @@ def RunSweep(
     store.out.mkdir(parents=True, exist_ok=True)
     (store.out / "sweep.json").write_text(json.dumps({"runs": [dataclasses.asdict(s) for s in specs]}, indent=1))
     done = store.Done()
+    for s in specs:  # a folder resumes the same sweep only
+        if s.run_id in done:
+            stored = json.loads((store.runs_dir / f"{s.run_id}.json").read_text())["spec"]
+            if stored != json.loads(json.dumps(dataclasses.asdict(s))):
+                raise ValueError(
+                    f"{store.runs_dir / (s.run_id + '.json')} was run with a different spec "
+                    f"({stored}); use another --out folder"
+                )
     todo = [s for s in specs if s.run_id not in done]
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="run", disable=not progress)
     if todo:
