@@ -168,3 +168,29 @@ def test_killed_sweep_resumes_only_missing_runs(tmp_path):
     assert new == [] and len(records) == 4
     with pytest.raises(ValueError, match="different spec"):  # same ids, other duration
         RunSweep(MakeGrid(["manual"], range(1), 3.0), out, executor="sequential", progress=False)
+
+
+def test_every_policy_builds_and_predicts():
+    """Each policy's workcell builds, and its predictor gives a finite prediction."""
+    from hrc_planner.motion.system import MotionPredictorSystem
+    from hrc_planner.sim.scenario import POLICIES
+    from hrc_planner.sim.station import MakeHrcStation
+
+    kinds = {}
+    for policy in POLICIES:
+        st = MakeHrcStation(ApplyPolicy(LoadScenario(), policy))
+        assert st.planner.settings.enabled == (policy != "manual")
+        kinds[policy] = st.scenario.predictor.kind
+        if policy == "astgcn":
+            from pydrake.systems.analysis import Simulator
+
+            assert isinstance(st.predictor, MotionPredictorSystem)
+            assert type(st.predictor.predictor).__name__ == "HumanMotionPredictor"
+            sim = Simulator(st.diagram)
+            sim.AdvanceTo(0.6)  # past the observer's history
+            pred = st.predictor.GetOutputPort("predicted_motion").Eval(
+                st.predictor.GetMyContextFromRoot(sim.get_context())
+            )  # fmt: skip
+            assert pred.joints.shape[1] == 21 and np.isfinite(pred.joints).all()
+            assert pred.times[0] > 0.0
+    assert kinds["reactive"] == "zero_velocity" and kinds["astgcn"] == "astgcn"

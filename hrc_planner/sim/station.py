@@ -41,7 +41,7 @@ from hrc_planner.motion.system import MotionPredictorSystem, OraclePredictorSyst
 from hrc_planner.planning.planning_model import PlanningModel
 from hrc_planner.planning.system import ON_BAG, PlannerSettings, PlannerSystem
 from hrc_planner.sim import models as M
-from hrc_planner.sim.scenario import ApplyPolicy, Scenario
+from hrc_planner.sim.scenario import ApplyPolicy, ResolveModelPath, Scenario
 from hrc_planner.sim.workcell import AddWorkcell, SampleMushrooms
 from hrc_planner.skeleton.body import CapsuleBodyModel
 from hrc_planner.skeleton.frame import SkeletonFrame
@@ -243,7 +243,9 @@ def MakeHrcStation(
             else:  # "astgcn"
                 from hrc_planner.motion.predictor_torch import LoadHumanMotionPredictor
 
-                model = LoadHumanMotionPredictor(pc.weights, horizon=pc.horizon, frame_dt=pc.frame_dt)
+                model = LoadHumanMotionPredictor(
+                    ResolveModelPath(pc.weights), horizon=pc.horizon, frame_dt=pc.frame_dt
+                )  # fmt: skip
             predictor = builder.AddSystem(MotionPredictorSystem(model, PICKING_21, pc.rate_hz))
             builder.Connect(observed, predictor.GetInputPort("observed_skeleton"))
         predictor.set_name("predictor")
