@@ -145,3 +145,24 @@ def test_real_operator_motion_scenario_builds():
     with pytest.raises(Exception):
         LoadScenario(scenario_text="{operator: {arm_motion: cmu, mocap_actions: [washwindow_dance]}}")
     assert len(_OperatorConfig(sc).reach_library) >= 20
+
+
+@needs_cmu
+def test_retargeting_mid_reach_keeps_the_hand_continuous():
+    lib = LoadCmuReachLibrary(CMU_ROOT)
+    targets, dirs = default_picking_layout(seed=0)
+    op = PickingOperator(operator_config("medium", reach_library=lib), targets, dirs, history_s=np.inf)
+    available = np.ones(len(targets), bool)
+    t, dt, taken = 0.0, 1 / 60, None
+    while t < 10.0:
+        for e in op.update(t, available):
+            if e.kind == "reach_start" and taken is None:
+                t_reach = e.time
+        if taken is None and op.reach_start_time is not None and t > op.reach_start_time + 0.15 and op.phase == "reach":
+            taken = op.current_target
+            available[taken] = False  # taken by someone else mid-reach: the operator re-plans
+        t += dt
+    assert taken is not None
+    times = np.arange(t_reach, t_reach + 2.0, dt)
+    hand = op.poses(times)[:, list(op.joint_names).index("r_hand")]
+    assert np.linalg.norm(np.diff(hand, axis=0), axis=1).max() < 4.0 * dt

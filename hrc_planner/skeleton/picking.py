@@ -326,6 +326,7 @@ class _Segment:
     # chord, up and side scaled by the chord length, in B (-1: none).
     mocap: int = -1
     mocap_axes: tuple = ((0.0,) * 3,) * 3
+    mocap_T: float = 1.0  # the reach's full duration (kept when the segment is truncated) [s]
 
 
 class _Builder:
@@ -367,6 +368,7 @@ class _Builder:
             coef[4, _HAND] += 16 * bump / T**4
         if mocap is not None:  # (profile index, [3, 3] scaled chord frame)
             gait["mocap"], gait["mocap_axes"] = int(mocap[0]), tuple(map(tuple, np.asarray(mocap[1], dtype=float)))
+            gait["mocap_T"] = float(T)
         self.segments.append(_Segment(self.t, self.t + T, coef, phase, target, self.arm_right, self.rest, **gait))
         self.t += T
         self.x, self.v, self.a = x1, vv1, np.zeros(_NCH)
@@ -552,6 +554,7 @@ class PickingOperator:
         self._foot0_arr = np.array([s.foot0 for s in self._segments], dtype=float)
         self._mocap_arr = np.array([s.mocap for s in self._segments], dtype=int)
         self._mocap_axes_arr = np.array([s.mocap_axes for s in self._segments], dtype=float)
+        self._mocap_T_arr = np.array([s.mocap_T for s in self._segments], dtype=float)
 
     def _index(self, t) -> np.ndarray:
         idx = np.searchsorted(self._t0s, t, side="right") - 1
@@ -571,7 +574,7 @@ class PickingOperator:
         if lib is not None and mocap.any():  # the real profile's residual from minimum jerk
             for k in np.unique(self._mocap_arr[idx][mocap]):
                 sel = np.flatnonzero(mocap & (self._mocap_arr[idx] == k))
-                dur = self._durs[idx[sel]]
+                dur = self._mocap_T_arr[idx[sel]]  # of the whole reach, also when truncated
                 u = tau[sel] / np.maximum(dur, 1e-9)
                 r, dr = lib.Offset(int(k), u)
                 F = self._mocap_axes_arr[idx[sel]]  # [n, 3, 3]
