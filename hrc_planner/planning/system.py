@@ -589,10 +589,6 @@ class PlannerSystem(LeafSystem):
         X_WB = self.model.plant.GetFrameByName("panda_link0").CalcPoseInWorld(self.model.plant_context)
         candidates = sorted({g.mushroom_id for g in grasps if g.mushroom_id is not None})
         operator_target = self._OperatorTarget(st)
-        body_points = np.zeros((0, 3))
-        if isinstance(pred_motion, PredictedMotion):
-            x = pred_motion.joints.reshape(-1, 3)
-            body_points = x[np.all(np.isfinite(x), axis=1)]
         best, best_score = None, np.inf
         for m in candidates:
             if m >= len(status) or m >= len(caps) or status[m] != ON_BAG or m in st.failed:
@@ -603,7 +599,7 @@ class PlannerSystem(LeafSystem):
             d_hand = np.min(np.linalg.norm(hands - p, axis=1)) if len(hands) else np.inf
             if d_hand < self.settings.operator_claim_radius:
                 continue
-            if len(body_points) and np.min(np.linalg.norm(body_points - p, axis=1)) < self.settings.operator_keepout:
+            if self._InKeepout(pred_motion, p):
                 continue  # the operator's body works there: the arm could not get in
             score = np.linalg.norm(p - X_WB.translation()) - 0.3 * min(d_hand, 0.8)
             if score < best_score:
@@ -636,6 +632,13 @@ class PlannerSystem(LeafSystem):
         hands = self._HandPaths(pred_motion)
         if len(hands) and np.min(np.linalg.norm(hands - p, axis=1)) < self.settings.operator_claim_radius:
             return True
+        return self._InKeepout(pred_motion, p)
+
+    def _InKeepout(self, pred_motion, p: np.ndarray) -> bool:
+        """Whether a finite predicted operator joint comes within `operator_keepout` of p (never
+        when the keep-out is 0, its default)."""
+        if self.settings.operator_keepout <= 0 or not isinstance(pred_motion, PredictedMotion):
+            return False
         x = pred_motion.joints.reshape(-1, 3)
         x = x[np.all(np.isfinite(x), axis=1)]
         return bool(len(x) and np.min(np.linalg.norm(x - p, axis=1)) < self.settings.operator_keepout)

@@ -545,8 +545,7 @@ def LoadScenario(
             scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
         except (RuntimeError, ValueError, TypeError) as e:
             raise ScenarioError(str(e)) from e
-        scenario.validate()
-        scenario = ApplyPolicy(scenario)
+        scenario = ApplyPolicy(scenario)  # an unknown policy raises, naming the key
         scenario.validate()
         return scenario
     except ScenarioError as e:

@@ -131,8 +131,10 @@ def ExtractReaches(
         raise ValueError(f"xyz must be [T, J, 3], got {xyz.shape}")
     if xyz.shape[0] < 9 or not np.isfinite(xyz[:, [shoulder, hand]]).all():
         return []
-    window = min(int(round(0.1 * hz)) | 1, (xyz.shape[0] - 1) | 1 if xyz.shape[0] % 2 else xyz.shape[0] - 1)
-    hand_path = savgol_filter(xyz[:, hand], max(window, 5), 3, axis=0) if window >= 5 else xyz[:, hand]
+    # Savitzky-Golay over about 0.1 s: an odd window no longer than the clip.
+    n = xyz.shape[0]
+    window = min(int(round(0.1 * hz)) | 1, n if n % 2 else n - 1)
+    hand_path = savgol_filter(xyz[:, hand], window, 3, axis=0) if window >= 5 else xyz[:, hand]
     rel = hand_path - xyz[:, shoulder]
     ext = np.linalg.norm(rel, axis=1)
     reach = float(ext.max())

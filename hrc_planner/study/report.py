@@ -9,7 +9,7 @@ from typing import Optional, Sequence
 import numpy as np
 from scipy import stats
 
-from hrc_planner.study.sweep import SweepStore, _Fmt
+from hrc_planner.study.sweep import SweepStore, VariationLabel
 
 # (run metric, column title, format) of the report's table, in order.
 REPORT_METRICS: tuple[tuple[str, str, str], ...] = (
@@ -45,7 +45,7 @@ def GroupRecords(records: Sequence[dict]) -> dict[tuple[str, str], list[dict]]:
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in records:
         spec = r["spec"]
-        variation = ",".join(f"{k}={_Fmt(v)}" for k, v in spec.get("vary", ()))
+        variation = VariationLabel(spec.get("vary", ()))
         groups.setdefault((spec["policy"], variation), []).append(r["metrics"])
     return groups
 

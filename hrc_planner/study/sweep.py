@@ -67,7 +67,7 @@ class RunSpec:
     @property
     def variation(self) -> str:
         """"key=value,..." of the variation ("" for none)."""
-        return ",".join(f"{k}={_Fmt(v)}" for k, v in self.vary)
+        return VariationLabel(self.vary)
 
     def Overlay(self) -> str:
         """The YAML layered over the scenario: the sweep's text, then the variation."""
@@ -95,6 +95,11 @@ class RunSpec:
 
 def _Fmt(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def VariationLabel(vary) -> str:
+    """"key=value,..." of (key, value) pairs, as in a spec or a stored record ("" for none)."""
+    return ",".join(f"{k}={_Fmt(v)}" for k, v in vary)
 
 
 def ParseVary(items: Sequence[str]) -> list[tuple[str, list]]:
@@ -217,7 +222,7 @@ class SweepStore:
 def FlatRecord(record: dict) -> dict:
     spec = record["spec"]
     row = {"run_id": record["run_id"], "policy": spec["policy"], "seed": spec["seed"], "duration": spec["duration"],
-           "variation": ",".join(f"{k}={_Fmt(v)}" for k, v in spec.get("vary", ()))}  # fmt: skip
+           "variation": VariationLabel(spec.get("vary", ()))}  # fmt: skip
     for k, v in record["metrics"].items():
         if isinstance(v, (int, float, str, bool)) or v is None:
             row[k] = v
@@ -291,7 +296,7 @@ def Summarise(records: Sequence[dict]) -> dict:
     for r in records:
         spec = r["spec"]
         groups.setdefault(spec["policy"], []).append(r["metrics"])
-        variation = ",".join(f"{k}={_Fmt(v)}" for k, v in spec.get("vary", ()))
+        variation = VariationLabel(spec.get("vary", ()))
         if variation:
             by_variation.setdefault(f"{spec['policy']}|{variation}", []).append(r["metrics"])
 
