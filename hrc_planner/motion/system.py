@@ -2,7 +2,9 @@
 
 A periodic update at the predictor rate (25 Hz by default) pushes the observed skeleton into
 a ring buffer sampled every `frame_dt`, runs the predictor and stores the `PredictedMotion` in
-abstract state; the output port only returns that state.
+abstract state; the output port only returns that state. The prediction carries the predictor's
+calibrated spread (`hrc_planner/motion/spread.py`): per lead time and joint, the 1-sigma radius
+of its held-out residual.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from hrc_planner.motion.predictor import MotionPredictor
+from hrc_planner.motion.spread import ShippedSpreadModel, SpreadModel
 from hrc_planner.motion.types import PredictedMotion
 from hrc_planner.skeleton.frame import SkeletonFrame
 
@@ -30,9 +33,15 @@ class MotionPredictorSystem(LeafSystem):
         joint_names: the skeleton's joint names.
         rate_hz: update rate; the ring buffer is sampled at 1 / predictor.frame_dt, so the
             rate should divide evenly (25 Hz for 40 ms frames).
+        spread: the `SpreadModel` whose [horizon, J] sigma every prediction carries as its
+            `spread`; "auto" (the default): the one shipped for the predictor
+            (`ShippedSpreadModel`) where it covers these joint names, else none; None: none.
+    Raises:
+        ValueError when a given spread model lacks one of the joint names.
     """
 
-    def __init__(self, predictor: MotionPredictor, joint_names: tuple[str, ...], rate_hz: float = 25.0):
+    def __init__(self, predictor: MotionPredictor, joint_names: tuple[str, ...], rate_hz: float = 25.0,
+                 spread: SpreadModel | str | None = "auto"):  # fmt: skip
         super().__init__()
         if rate_hz <= 0:
             raise ValueError("rate_hz must be > 0")
@@ -40,6 +49,7 @@ class MotionPredictorSystem(LeafSystem):
         self.joint_names = tuple(joint_names)
         J = len(self.joint_names)
         self.period = 1.0 / rate_hz
+        self.spread = self._Spread(spread)
         self._input = self.DeclareAbstractInputPort(
             "observed_skeleton", AbstractValue.Make(SkeletonFrame())
         )
@@ -55,6 +65,21 @@ class MotionPredictorSystem(LeafSystem):
         self._prediction = self.DeclareAbstractState(AbstractValue.Make(empty))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._Update)
         self.DeclareStateOutputPort("predicted_motion", self._prediction)
+
+    def _Spread(self, spread) -> np.ndarray | None:
+        """[horizon, J] sigma of the predictor's spread model at its lead times, or None."""
+        if isinstance(spread, str):
+            if spread != "auto":
+                raise ValueError(f"spread must be a SpreadModel, 'auto' or None, got {spread!r}")
+            spread = ShippedSpreadModel(self.predictor)
+            if spread is None or not set(self.joint_names) <= set(spread.joint_names):
+                return None
+        elif spread is not None and not isinstance(spread, SpreadModel):
+            raise ValueError(f"spread must be a SpreadModel, 'auto' or None, got {type(spread).__name__}")
+        if spread is None:
+            return None
+        lead = self.predictor.frame_dt * np.arange(1, self.predictor.horizon + 1)
+        return spread.At(lead, self.joint_names)
 
     def _Update(self, context, state):
         frame: SkeletonFrame = self._input.Eval(context)
@@ -78,12 +103,13 @@ class MotionPredictorSystem(LeafSystem):
             joints = self.predictor.predict(buf)
         times = t + dt * np.arange(1, self.predictor.horizon + 1)
         state.get_mutable_abstract_state(self._prediction).set_value(
-            PredictedMotion(times, joints, self.joint_names, model=self.predictor.name)
+            PredictedMotion(times, joints, self.joint_names, spread=self.spread, model=self.predictor.name)
         )
 
 
 class OraclePredictorSystem(LeafSystem):
-    """The true future of the operator as the 'prediction' (an upper bound for the study).
+    """The true future of the operator as the 'prediction' (an upper bound for the study); its
+    spread is zero (it makes no error).
 
     Args:
         future: callable(times [H]) -> [H, J, 3], the true joint positions at those times.
@@ -105,6 +131,7 @@ class OraclePredictorSystem(LeafSystem):
 
     def _Update(self, context, state):
         times = context.get_time() + self.frame_dt * np.arange(1, self.horizon + 1)
+        spread = np.zeros((self.horizon, len(self.joint_names)))
         state.get_mutable_abstract_state(self._prediction).set_value(
-            PredictedMotion(times, self.future(times), self.joint_names, model="oracle")
+            PredictedMotion(times, self.future(times), self.joint_names, spread=spread, model="oracle")
         )
