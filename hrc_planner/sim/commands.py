@@ -115,7 +115,7 @@ def simulate(
             f"min robot-operator separation: {_fmt(metrics.min_separation_m, 'm', 3)}; contacts: {metrics.robot_operator_contacts}",
             f"peak contact force on a mushroom: {metrics.peak_force_n:.1f} N",
             f"replanning: p50 {_fmt(metrics.replan_ms_p50, 'ms')}, p99 {_fmt(metrics.replan_ms_p99, 'ms')} over {metrics.replans} ticks",
-            f"replay: {metrics.replay or 'none'}; metrics: {out / 'metrics.json'}",
+            f"replay: {_Replay(metrics)}; metrics: {out / 'metrics.json'}",
         ]
         typer.echo("\n".join(lines))
     if stop.requested:
@@ -125,6 +125,12 @@ def simulate(
             err=True,
         )
         raise typer.Exit(INTERRUPTED_EXIT_CODE)
+
+
+def _Replay(metrics) -> str:
+    if metrics.replay is None:
+        return "none"
+    return f"{metrics.replay} ({metrics.replay_bytes / 1e6:.1f} MB)"
 
 
 def _fmt(value, unit: str, digits: int = 2) -> str:

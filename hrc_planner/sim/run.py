@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from hrc_planner.control.detachment import CalcGripperWrenchOnMushroom, CheckBreakaway
 from hrc_planner.control.operator_contact import AssessOperatorContacts
-from hrc_planner.errors import WriteTextAtomic
+from hrc_planner.errors import WriteBytesAtomic
 from hrc_planner.planning.types import MushroomStatus
 from hrc_planner.sim.scenario import Scenario
 from hrc_planner.sim.station import HrcStation, MakeHrcStation
@@ -65,6 +65,7 @@ class RunMetrics:
     real_time_factor: float = 0.0
     wall_s: float = 0.0
     replay: Optional[str] = None
+    replay_bytes: Optional[int] = None  # size of the HTML replay [bytes], or None
     seed: int = 0
     # The collaboration study's measures (docs/metrics.md).
     policy: str = ""
@@ -363,13 +364,14 @@ def Simulate(
         duration: simulated seconds (default: scenario.simulation_duration).
         meshcat: a Meshcat to show the run in (live), or None.
         record_html: when given (needs `meshcat`), the run is recorded and saved there as a
-            self-contained HTML replay.
+            self-contained HTML replay (its keyframes reduced by `sim.replay.CompactReplayHtml`;
+            the overlays sampled every `OVERLAY_RECORD_PERIOD_S`).
         progress: show a progress bar on stderr.
         step: the world manager's period [s].
         stop: asked between steps; when it returns True the run ends there, and its metrics
             (marked complete false) cover the time reached.
     """
-    from hrc_planner.sim.replay import ReplayOverlay
+    from hrc_planner.sim.replay import OVERLAY_RECORD_PERIOD_S, CompactReplayHtml, ReplayOverlay
 
     duration = scenario.simulation_duration if duration is None else float(duration)
     station = MakeHrcStation(scenario, meshcat)
@@ -386,6 +388,9 @@ def Simulate(
     bar = tqdm(total=round(duration, 3), unit="sim s", disable=not progress or duration < 3.0, mininterval=2.0,
                bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")  # fmt: skip
     next_overlay = 0.0
+    overlay_period = scenario.visualization.publish_period
+    if record_html is not None:
+        overlay_period = max(overlay_period, OVERLAY_RECORD_PERIOD_S)
     while t < duration - 1e-9:
         if stop is not None and stop():
             break
@@ -394,7 +399,7 @@ def Simulate(
         world.Step(t_next)
         if overlay is not None and t_next >= next_overlay:
             overlay.Update(simulator.get_context(), t_next, recording=record_html is not None)
-            next_overlay = t_next + scenario.visualization.publish_period
+            next_overlay = t_next + overlay_period
         bar.update(t_next - t)
         t = t_next
     bar.close()
@@ -402,14 +407,15 @@ def Simulate(
     complete = t >= duration - 1e-9
     duration = round(t, 9) if not complete else duration
 
-    replay = None
+    replay = replay_bytes = None
     if record_html is not None and meshcat is not None:
         station.visualizer.StopRecording()
         station.visualizer.PublishRecording()
         record_html = Path(record_html)
         record_html.parent.mkdir(parents=True, exist_ok=True)
-        WriteTextAtomic(record_html, meshcat.StaticHtml())
-        replay = str(record_html)
+        html = CompactReplayHtml(meshcat.StaticHtml()).encode("utf-8")
+        WriteBytesAtomic(record_html, html)
+        replay, replay_bytes = str(record_html), len(html)
 
     solve = np.asarray(world.solve_ms)
     diag = world.diagnostics
@@ -445,6 +451,7 @@ def Simulate(
         real_time_factor=duration / wall if wall > 0 else 0.0,
         wall_s=wall,
         replay=replay,
+        replay_bytes=replay_bytes,
         seed=scenario.random_seed,
         policy=station.scenario.policy,
         throughput_per_min=60.0 * (world.picked_robot + world.picked_operator) / duration if duration > 0 else 0.0,
