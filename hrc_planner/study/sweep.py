@@ -43,6 +43,10 @@ SUMMARY_METRICS: dict[str, str] = {
     "drop_rate": "drop_rate",
     "min_separation_m": "min_separation_m",
     "safety_stops": "safety_stops",
+    # The shared shelf's conflict measures (null in runs that do not record them).
+    "conflicts": "conflicts",
+    "robot_retreats": "robot_retreats",
+    "operator_hesitation_s": "operator_hesitation_s",
 }
 # Metrics that depend on the machine's speed, not on the run's outcome.
 TIMING_METRICS = ("replan_ms_p50", "replan_ms_p99", "replan_ms_total", "task_ms_total", "real_time_factor", "wall_s")
