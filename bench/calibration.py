@@ -17,7 +17,8 @@ real CMU arm extensions (`hrc_planner/motion/picking_data.py`).
 - Evaluation: the workcell's operator (`medium`, held out from everything above), on other
   shelf layouts (another seed) and along the CMU extensions of the *held-out* clips. Coverage:
   the share of true joint positions inside the nominal 90 % band (the ball of radius
-  2.500 sigma about the prediction), per lead time, over windows and joints.
+  2.500 sigma about the prediction), per lead time, over windows and joints (and its range
+  over the joints).
 
 `--write` stores each model as `spread.json` (astgcn_picking: in its weights folder; the
 baselines: `models/weights/<name>/spread.json`). The last stdout line is one JSON object.
@@ -153,9 +154,14 @@ def main(argv=None) -> dict:
             r = Residuals(Predict(predictor, xe), ye)
             pooled.append(r)
             res["coverage"][kind] = Coverage(r, model.sigma, model.z).tolist()
-        res["coverage"]["pooled"] = Coverage(np.concatenate(pooled), model.sigma, model.z).tolist()
+        pooled = np.concatenate(pooled)
+        res["coverage"]["pooled"] = Coverage(pooled, model.sigma, model.z).tolist()
+        per_joint = (pooled <= model.z * model.sigma[None]).mean(axis=0)  # [H, J]
+        res["coverage_pooled_joint_min"] = per_joint.min(axis=1).tolist()
+        res["coverage_pooled_joint_max"] = per_joint.max(axis=1).tolist()
+        res["coverage_pooled_joint_min_at_1s"] = PICKING_21[int(per_joint[-1].argmin())]
         res["coverage"]["calibration"] = Coverage(cal, model.sigma, model.z).tolist()
-        res["evaluation_windows"] = int(sum(len(p) for p in pooled))
+        res["evaluation_windows"] = int(len(pooled))
         pc = np.array(res["coverage"]["pooled"])
         res["pooled_within_85_95"] = bool(np.all((pc >= 0.85) & (pc <= 0.95)))
         res["sigma_max_m"] = float(model.sigma.max())
@@ -164,6 +170,9 @@ def main(argv=None) -> dict:
             c = np.array(res["coverage"][kind])
             print(f"{name:18s} {kind:9s} " + " ".join(f"{100 * c[k]:5.1f}" for k in cols)
                   + f" {100 * c.min():5.1f} {100 * c.max():5.1f}  {model.sigma.max():.3f}")  # fmt: skip
+        for label, key in (("joint min", "coverage_pooled_joint_min"), ("joint max", "coverage_pooled_joint_max")):
+            c = np.array(res[key])
+            print(f"{name:18s} {label:9s} " + " ".join(f"{100 * c[k]:5.1f}" for k in cols))
         if args.write:
             weights = getattr(predictor, "weights", None)
             folder = Path(weights) if weights is not None else WEIGHTS_DIR / predictor.name

@@ -154,6 +154,15 @@ def test_every_workcell_predictor_carries_a_calibrated_spread(name):
     assert 0.02 < s[-1, PICKING_21.index("r_hand")] < 0.5  # a plausible 1-s hand radius [m]
 
 
+def test_before_the_history_is_full_the_held_pose_carries_the_zero_velocity_spread():
+    system = MotionPredictorSystem(ConstantVelocityPredictor(25, 0.04, 10), PICKING_21)
+    early = _Predict(system, t_end=0.12)  # 3 of 10 frames: the latest observation is held
+    zero = ShippedSpreadModel(ZeroVelocityPredictor(25, 0.04, 10)).At(0.04 * np.arange(1, 26), PICKING_21)
+    np.testing.assert_allclose(early.spread, zero)
+    np.testing.assert_allclose(_Predict(system).spread, system.spread)
+    assert not np.allclose(system.spread, zero)
+
+
 def test_oracle_spread_is_zero_and_other_skeletons_get_none():
     pred = _Predict(OraclePredictorSystem(lambda t: np.zeros((len(t), len(PICKING_21), 3)), PICKING_21, 25))
     assert pred.spread.shape == (25, len(PICKING_21)) and not pred.spread.any()

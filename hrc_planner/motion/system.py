@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from hrc_planner.motion.predictor import MotionPredictor
+from hrc_planner.motion.predictor import MotionPredictor, ZeroVelocityPredictor
 from hrc_planner.motion.spread import ShippedSpreadModel, SpreadModel
 from hrc_planner.motion.types import PredictedMotion
 from hrc_planner.skeleton.frame import SkeletonFrame
@@ -35,7 +35,9 @@ class MotionPredictorSystem(LeafSystem):
             rate should divide evenly (25 Hz for 40 ms frames).
         spread: the `SpreadModel` whose [horizon, J] sigma every prediction carries as its
             `spread`; "auto" (the default): the one shipped for the predictor
-            (`ShippedSpreadModel`) where it covers these joint names, else none; None: none.
+            (`ShippedSpreadModel`) where it covers these joint names, else none (and, while
+            the history is not yet full and the latest observation is held, the one shipped
+            for zero_velocity); None: none.
     Raises:
         ValueError when a given spread model lacks one of the joint names.
     """
@@ -49,7 +51,13 @@ class MotionPredictorSystem(LeafSystem):
         self.joint_names = tuple(joint_names)
         J = len(self.joint_names)
         self.period = 1.0 / rate_hz
-        self.spread = self._Spread(spread)
+        self.spread = self._Spread(spread, predictor)
+        self._hold_spread = self.spread
+        if isinstance(spread, str) and self.spread is not None:
+            hold = ZeroVelocityPredictor(predictor.horizon, predictor.frame_dt, predictor.history)
+            self._hold_spread = self._Spread(spread, hold)
+            if self._hold_spread is None:
+                self._hold_spread = self.spread
         self._input = self.DeclareAbstractInputPort(
             "observed_skeleton", AbstractValue.Make(SkeletonFrame())
         )
@@ -66,19 +74,19 @@ class MotionPredictorSystem(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._Update)
         self.DeclareStateOutputPort("predicted_motion", self._prediction)
 
-    def _Spread(self, spread) -> np.ndarray | None:
-        """[horizon, J] sigma of the predictor's spread model at its lead times, or None."""
+    def _Spread(self, spread, predictor) -> np.ndarray | None:
+        """[horizon, J] sigma of a spread model at the predictor's lead times, or None."""
         if isinstance(spread, str):
             if spread != "auto":
                 raise ValueError(f"spread must be a SpreadModel, 'auto' or None, got {spread!r}")
-            spread = ShippedSpreadModel(self.predictor)
+            spread = ShippedSpreadModel(predictor)
             if spread is None or not set(self.joint_names) <= set(spread.joint_names):
                 return None
         elif spread is not None and not isinstance(spread, SpreadModel):
             raise ValueError(f"spread must be a SpreadModel, 'auto' or None, got {type(spread).__name__}")
         if spread is None:
             return None
-        lead = self.predictor.frame_dt * np.arange(1, self.predictor.horizon + 1)
+        lead = predictor.frame_dt * np.arange(1, predictor.horizon + 1)
         return spread.At(lead, self.joint_names)
 
     def _Update(self, context, state):
@@ -99,11 +107,13 @@ class MotionPredictorSystem(LeafSystem):
         if np.isnan(buf[0]).all():  # not enough history yet: hold the latest observation
             latest = np.where(np.isnan(buf[-1]), np.nan, buf[-1])
             joints = np.repeat(latest[None], self.predictor.horizon, 0)
+            spread = self._hold_spread
         else:
             joints = self.predictor.predict(buf)
+            spread = self.spread
         times = t + dt * np.arange(1, self.predictor.horizon + 1)
         state.get_mutable_abstract_state(self._prediction).set_value(
-            PredictedMotion(times, joints, self.joint_names, spread=self.spread, model=self.predictor.name)
+            PredictedMotion(times, joints, self.joint_names, spread=spread, model=self.predictor.name)
         )
 
 
