@@ -35,7 +35,7 @@ from hrc_planner.control.grip_policy import EstimateMushroomMass, GripPolicyConf
 from hrc_planner.mushroom import MakeShiitakeSdf, MushroomSpec, MushroomsConfig, ShiitakeMaterial
 
 # The Panda hand's pads (models/panda/make_urdf.py: PAD_*; a test checks they agree).
-PAD_MODULUS = 2.0e6  # [Pa]
+PAD_MODULUS = 1.0e6  # [Pa]
 PAD_DISSIPATION = 5.0  # [s/m]
 PAD_MU = (1.0, 0.8)  # static, dynamic
 PAD_THICKNESS = 0.005  # [m]

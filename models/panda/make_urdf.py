@@ -102,8 +102,9 @@ HAND_SHAPES = [
 ]
 COLOURS = {"white": "0.93 0.93 0.93 1", "grey": "0.25 0.25 0.27 1", "pad": "0.15 0.35 0.75 1"}
 
-# Compliant finger pads (silicone-rubber class, Shore A 40-60: Young's modulus about 1-3 MPa).
-PAD_HYDROELASTIC_MODULUS = 2.0e6  # [Pa]
+# Compliant finger pads of soft silicone rubber (Shore A about 20-30: Young's modulus about
+# 0.5-1.5 MPa); the pad trials in hrc_planner/control/README.md chose the modulus.
+PAD_HYDROELASTIC_MODULUS = 1.0e6  # [Pa]
 PAD_DISSIPATION = 5.0  # Hunt-Crossley [s/m]
 PAD_MU = (1.0, 0.8)  # static, dynamic friction of rubber on mushroom tissue
 

@@ -432,7 +432,7 @@
       <geometry><box size="0.012 0.005 0.022"/></geometry>
       <drake:proximity_properties>
         <drake:compliant_hydroelastic/>
-        <drake:hydroelastic_modulus value="2e+06"/>
+        <drake:hydroelastic_modulus value="1e+06"/>
         <drake:hunt_crossley_dissipation value="5"/>
         <drake:mu_static value="1"/>
         <drake:mu_dynamic value="0.8"/>
@@ -464,7 +464,7 @@
       <geometry><box size="0.012 0.005 0.022"/></geometry>
       <drake:proximity_properties>
         <drake:compliant_hydroelastic/>
-        <drake:hydroelastic_modulus value="2e+06"/>
+        <drake:hydroelastic_modulus value="1e+06"/>
         <drake:hunt_crossley_dissipation value="5"/>
         <drake:mu_static value="1"/>
         <drake:mu_dynamic value="0.8"/>
