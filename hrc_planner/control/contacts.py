@@ -198,13 +198,15 @@ def SurfaceLoads(surface, F_W: np.ndarray) -> tuple[float, float]:
     The normal force is the component of the contact force along the area-weighted mean face
     normal; the peak pressure is the largest value of the pressure field at the surface's
     vertices."""
-    n = np.zeros(3)
-    for f in range(surface.num_faces()):
-        n += surface.area(f) * np.asarray(surface.face_normal(f))
+    # One binding call per face and vertex, the arithmetic in numpy: the monitor runs this on
+    # every surface of every plant step.
+    faces = range(surface.num_faces())
+    areas = np.fromiter(map(surface.area, faces), dtype=float, count=len(faces))
+    n = areas @ np.array(list(map(surface.face_normal, faces))).reshape(-1, 3)
     norm = np.linalg.norm(n)
     normal_force = abs(float(F_W @ (n / norm))) if norm > 0 else float(np.linalg.norm(F_W))
     field = surface.tri_e_MN() if surface.is_triangle() else surface.poly_e_MN()
-    pressure = max((field.EvaluateAtVertex(v) for v in range(surface.num_vertices())), default=0.0)
+    pressure = max(map(field.EvaluateAtVertex, range(surface.num_vertices())), default=0.0)
     return normal_force, max(float(pressure), 0.0)
 
 
