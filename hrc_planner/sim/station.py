@@ -29,7 +29,9 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, Multiplexer, ZeroOrderHold
+from pydrake.systems.primitives import (
+    ConstantVectorSource, MatrixGain, Multiplexer, SharedPointerSystem, ZeroOrderHold,
+)
 from pydrake.systems.sensors import ApplyCameraConfig
 
 from hrc_planner.control.contacts import RobotAndStaticBodies
@@ -122,9 +124,10 @@ def _AddArmFeedforward(builder, plant, robot, scenario: Scenario, planner, nr: i
                      model_url=scenario.robot.model, with_pedestal=False).arm  # fmt: skip
     model.set_gravity_enabled(arm, False)
     model.Finalize()
-    # The diagram owns the model (the inverse dynamics only refers to it); it is connected to
-    # nothing and evaluated by nothing else.
-    builder.AddSystem(model).set_name("arm_feedforward_model")
+    # The diagram keeps the model alive (the inverse dynamics only refers to it) in a system
+    # without state: added as a system itself, its continuous state would be integrated with
+    # the rest at every step.
+    builder.AddSystem(SharedPointerSystem(model)).set_name("arm_feedforward_model")
     inverse = builder.AddSystem(InverseDynamics(model, InverseDynamics.InverseDynamicsMode.kInverseDynamics))
     inverse.set_name("arm_feedforward")
     builder.Connect(plant.get_state_output_port(robot), inverse.get_input_port_estimated_state())
@@ -141,6 +144,19 @@ def CrateInside(crate) -> tuple[np.ndarray, np.ndarray]:
     top, size = np.asarray(crate.xyz, dtype=float), np.asarray(crate.size, dtype=float)
     half = 0.5 * size[:2] - CRATE_WALL
     return np.array([*(top[:2] - half), top[2] - size[2] + CRATE_WALL]), np.array([*(top[:2] + half), top[2]])
+
+
+def AddCamera(builder, camera) -> None:
+    """The scenario's RGB-D sensor (`rgbd_sensor_<name>`), rendering when its images are pulled.
+
+    ApplyCameraConfig also publishes the images on LCM at the camera's rate, which renders them
+    whether or not anything reads them; nothing here listens to LCM, so only the sensor stays.
+    """
+    before = {system.get_name() for system in builder.GetSystems()}
+    ApplyCameraConfig(config=camera, builder=builder)
+    for system in [s for s in builder.GetSystems() if s.get_name() not in before]:
+        if system.get_name() != f"rgbd_sensor_{camera.name}":
+            builder.RemoveSystem(system)
 
 
 def _OperatorConfig(scenario: Scenario):
@@ -299,14 +315,15 @@ def MakeHrcStation(
     grasp_source.set_name("oracle_grasps")
     builder.Connect(plant.get_body_poses_output_port(), grasp_source.GetInputPort("body_poses"))
 
-    # The RGB-D camera (renders only when something pulls its images) and, when the scenario
-    # asks for it, the learned detector in place of the oracle's grasps. The detector matches
-    # its grasps to the mushrooms by their 3-D positions against the shelf's stipes as laid out
-    # and the oracle's tracked cap centres (as a tracker of the shelf would give them) and the
-    # shelf status; never through the plant's body poses.
-    ApplyCameraConfig(config=scenario.camera, builder=builder)
+    # When the scenario asks for it, the learned detector reads the RGB-D camera in place of the
+    # oracle's grasps. The detector matches its grasps to the mushrooms by their 3-D positions
+    # against the shelf's stipes as laid out and the oracle's tracked cap centres (as a tracker
+    # of the shelf would give them) and the shelf status; never through the plant's body poses.
+    # The camera is added only then: its render engine re-poses the scene at every plant step
+    # (a fifth of the plant's time) even when no image is rendered.
     detector = None
     if gc.kind == "grconvnet":
+        AddCamera(builder, scenario.camera)
         from hrc_planner.grasp.matching import StipeGeometry
         from hrc_planner.grasp.system import MakeGraspDetectorSystem
 
