@@ -27,7 +27,7 @@
     preset: medium
     seed: 1
     stand_xyz: [0.05, -0.50, 0.0]
-    x_range: [-0.45, 0.30]
+    x_range: [-0.45, 0.15]
     zone_x_max: 0.55
     crate: {xyz: [-0.55, -0.45, 0.55]}
     observe_rate_hz: 25.0

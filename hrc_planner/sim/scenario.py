@@ -80,9 +80,12 @@ class OperatorConfig:
     speed: Optional[float] = None  # overrides the preset's speed factor
     seed: int = 1
     stand_xyz: list[float] = dc.field(default_factory=lambda: [0.05, -0.50, 0.0])
-    # Walking range of the pelvis along the shelf; it keeps the operator's body about 0.45 m
-    # from the robot's base, while the arms still reach into the shared zone.
-    x_range: list[float] = dc.field(default_factory=lambda: [-0.45, 0.30])
+    # Walking range of the pelvis along the shelf; it keeps the operator's body 0.6 m from the
+    # robot's base, while the arms still reach into the shared zone. At 0.30 the right elbow,
+    # held out beside the body, came within 5 cm of the robot's fixed shoulder (link 1, which
+    # cannot move away); at 0.15 the body keeps ISO 13854's 120 mm gap for the arm from it
+    # (tests/test_sim_layout.py).
+    x_range: list[float] = dc.field(default_factory=lambda: [-0.45, 0.15])
     # The operator leaves mushrooms whose cap lies beyond this x to the robot; the zone between
     # the robot's reach (x > ~0.4) and this bound is shared [m].
     zone_x_max: float = 0.55
