@@ -181,12 +181,24 @@ def test_spread_widens_the_capsules_the_planner_sees():
     from hrc_planner.planning.operator_view import OperatorView
     from hrc_planner.skeleton.body import CapsuleBodyModel
 
-    view = OperatorView(CapsuleBodyModel())
+    view = OperatorView(CapsuleBodyModel(), spread_window_s=1.0)
     pred = _Predict(MotionPredictorSystem(ConstantVelocityPredictor(25, 0.04, 10), PICKING_21))
     bare = PredictedMotion(pred.times, pred.joints, pred.joint_names, None, pred.model)
     times = pred.times[0] + np.linspace(0.0, 0.8, 9)
     wide = view.Predicted(pred, None, times).capsules
     narrow = view.Predicted(bare, None, times).capsules
     np.testing.assert_allclose(wide.a, narrow.a)
-    np.testing.assert_allclose(wide.radius - narrow.radius, float(pred.spread.max()))
-    assert float(pred.spread.max()) > 0.05
+    widen = wide.radius - narrow.radius  # [K+1, C]: per capsule, at each knot time
+    # By hand: a capsule is widened by the larger spread of its two end joints at that time.
+    hand = view.body.names.index("r_hand")
+    wrist, tip = PICKING_21.index("r_wrist"), PICKING_21.index("r_fingertip")
+    expected = [max(np.interp(tk, pred.times, pred.spread[:, wrist]), np.interp(tk, pred.times, pred.spread[:, tip]))
+                for tk in times]
+    np.testing.assert_allclose(widen[:, hand], expected, rtol=1e-9)
+    assert np.all(np.diff(widen, axis=0) >= -1e-12)  # the further ahead, the wider
+    assert widen[-1, hand] > 0.05 and widen[0, hand] < widen[-1, hand]
+    # With the default window the QP's capsules carry the spread 0.4 s ahead, and that beyond.
+    held = OperatorView(CapsuleBodyModel()).Predicted(pred, None, times).capsules.radius - narrow.radius
+    k = int(np.searchsorted(times - times[0], 0.4 + 1e-9))
+    np.testing.assert_allclose(held[:k], widen[:k])
+    np.testing.assert_allclose(held[k:], np.repeat(held[k - 1:k], len(times) - k, 0))

@@ -67,6 +67,25 @@ def test_the_path_goes_around_a_board_and_every_edge_is_free(board_model):
     assert min(d) >= m.path_config.padding - 0.003  # the padding, up to the edge step's sag
 
 
+def test_a_blocked_edge_detours_through_the_nearest_free_via(board_model):
+    """Two via configurations whose edges clear the board: the shorter detour is taken, and a via
+    whose edges are blocked is never used."""
+    from hrc_planner.planning.paths import PathPlanner
+
+    m = board_model
+    above = Q_HOME + np.array([0.0, -0.3, 0.0, 0.9, 0.0, -0.6, 0.0])  # the arm raised over the board
+    far = above + np.array([0.0, -0.2, 0.0, 0.4, 0.0, -0.2, 0.0])  # raised further: a longer detour
+    blocked = 0.5 * (Q_A + Q_B)
+    for v in (above, far):
+        assert m.static.EdgeFree(Q_A, v, 0.04) and m.static.EdgeFree(v, Q_B, 0.04)
+    planner = PathPlanner(m.static, m.q_lower, m.q_upper, m.path_config, via=[blocked, far, above])
+    result = planner.Plan(Q_A, Q_B, fingers=0.04)
+    assert result.method == "via" and result.waypoints is not None
+    # The waypoints pass through `above` (densified polyline Q_A -> above -> Q_B).
+    assert min(np.abs(result.waypoints - above).max(axis=1)) < 1e-9
+    assert all(np.abs(result.waypoints - blocked).max(axis=1) > 1e-3)
+
+
 def test_an_unreachable_goal_gives_no_path(board_model):
     m = board_model
     inside = None

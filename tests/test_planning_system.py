@@ -157,7 +157,8 @@ def test_unusable_prediction_uses_the_last_valid_one_widened_then_holds(model, b
     assert plan.status != "no_prediction" and loop.state.last_prediction is valid
     times = 0.3 + planner.dt * np.arange(planner.settings.knots + 1)
     widened = planner.core.view.Predicted(Bad(0.3), loop.state.last_prediction, times).capsules
-    np.testing.assert_array_less(BODY.radii + 0.049, widened.radius)
+    radius = np.atleast_2d(widened.radius)  # [K+1, C]
+    np.testing.assert_array_less(np.broadcast_to(BODY.radii + 0.049, radius.shape), radius)
     # ... until it is too old: then the arm holds.
     loop.SetInputs(predicted=Bad(0.8))
     assert loop.Step(0.8).status == "no_prediction"
@@ -260,3 +261,29 @@ def test_state_lives_in_the_context(model):
         np.testing.assert_array_equal(qa, reference[k])
         np.testing.assert_array_equal(qb, reference[k])
     assert a.state.diagnostics.qp_ticks == 8 and a.state.diagnostics.solve_ms_total > 0.0
+
+
+def test_the_grasp_branch_with_the_shortest_round_trip_is_kept_whichever_half_of_the_jaws_is_given(model):
+    """The jaws are symmetric: a grasp and the same grasp turned half a turn about its approach
+    axis are one grasp. Of the IK branches (both halves, from every seed), the one with the
+    shortest hub -> pre-grasp -> pull-out -> hub travel is kept, so the plan does not depend
+    on which half the detector reports, and no branch it tried is shorter."""
+    planner = MakePlanner(model)
+    wp = planner.core.waypoints
+    R = RotationMatrix.MakeFromOneVector([0.0, 1.0, -0.3], 2)
+    X = RigidTransform(R, model.X_WG(Q_HOME).translation() + [0.1, 0.25, -0.15])
+    half_turn = RigidTransform(RotationMatrix.MakeZRotation(np.pi))
+    plans = []
+    for X_WG in (X, X @ half_turn):
+        plan, _ = wp.ForMushroom(0, [GraspCandidate(X_WG, 0.03, 1.0, 0)], Q_HOME)
+        assert plan is not None
+        plans.append(plan)
+        for flip in (RigidTransform(), half_turn):
+            for seed in (Q_HOME, wp.q_hub):
+                other = wp.Grasp(X_WG @ flip, 0.03, [seed], target=0)
+                if other is not None:
+                    assert wp.RoundTrip(plan) <= wp.RoundTrip(other) + 0.01  # IK tolerances
+    assert wp.RoundTrip(plans[0]) == pytest.approx(wp.RoundTrip(plans[1]), abs=0.05)
+    # Independently: the lower bound is the slowest joint's travel at its speed limit.
+    q_a, q_b = Q_HOME, Q_HOME + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.61])
+    assert wp.TravelTime(q_a, q_b) == pytest.approx(2.61 / model.v_max[6])

@@ -40,6 +40,19 @@ class FakeWaypoints:
     def __init__(self):
         self.references = []
         self.paths = []
+        self.hubs = [Q_DROP.copy()]  # the drop over the crate
+        self.q_hub = self.hubs[0]
+
+    def NearestHub(self, q):
+        return min(self.hubs, key=lambda h: self.TravelTime(q, h))
+
+    def Height(self, q):
+        """The first joint stands in for the gripper's height."""
+        return float(np.asarray(q)[0])
+
+    def TravelTime(self, q_a, q_b):
+        """At 1 rad/s per joint."""
+        return float(np.max(np.abs(np.asarray(q_b) - np.asarray(q_a))))
 
     def Reference(self, waypoints, slow=False):
         self.references.append((np.asarray(waypoints), slow))
@@ -187,9 +200,9 @@ def test_co_picking_holds_the_stipe_until_the_operator_detaches_it():
     assert st.mode == Mode.RELEASE
     StepTask(core, st, Obs(1.7, q, [TAKEN]), q)
     assert st.mode == Mode.RETREAT and st.target_plan is not None  # backs out along the approach
-    # RETREAT from the grasp goes back along the descend, then home.
+    # RETREAT from the grasp goes back along the descend, then to the hub over the crate.
     waypoints, _ = core.waypoints.references[-1]
-    np.testing.assert_allclose(waypoints[-1], Q_HOME)
+    np.testing.assert_allclose(waypoints[-1], Q_DROP)
     np.testing.assert_allclose(waypoints[1], Waypoint().descend[-2])
 
 
@@ -226,7 +239,11 @@ def test_phase_references_from_the_commanded_state():
         np.testing.assert_allclose(ref.value(ref.duration), end)
         assert core.waypoints.references[-1][1] == slow
     assert PhaseReference(core, PlannerState(mode=Mode.GRIP, target=0, target_plan=tp), q) is None
-    assert PhaseReference(core, PlannerState(mode=Mode.IDLE), Q_HOME) is None  # at home: wait
+    assert PhaseReference(core, PlannerState(mode=Mode.IDLE), Q_DROP) is None  # at the hub: wait
+    # Elsewhere, IDLE goes to the hub (over the crate, away from the operator's reach).
+    far = np.full(N, 1.0)  # 1.5 rad from the hub: beyond PARK_TOLERANCE_S at the fake's 1 rad/s
+    ref = PhaseReference(core, PlannerState(mode=Mode.IDLE), far)
+    np.testing.assert_allclose(ref.value(ref.duration), Q_DROP)
 
 
 def test_strategies_by_name():
@@ -282,3 +299,22 @@ def test_settings_name_the_dotted_key_and_cover_nested_blocks():
     with pytest.raises(ValueError, match=r"planner\.intent\.temperature"):
         cfg.validate()
     assert PlannerConfig(horizon_s=0.8, knots=8).dt == pytest.approx(0.1)
+
+
+def test_a_stipe_that_does_not_come_off_is_let_go_before_the_arm_backs_out_the_way_it_came():
+    """The pull-out ends with the stipe still on its bag: the jaws open while the arm holds, and
+    only then does it back out along the pull-out and the approach (never sideways with the pads
+    on the stipe), and the mushroom is not tried again."""
+    core = FakeCore(PlannerConfig(release_time_s=0.3), Chooses(0, Waypoint()))
+    tp = Waypoint()
+    st = PlannerState(mode=Mode.DETACH, target=0, target_plan=tp, reference=Line(tp.lift), mode_start=0.0)
+    q = Finish(st)
+    StepTask(core, st, Obs(1.0, q, [ON_BAG]), q)
+    assert st.mode == Mode.RETREAT and st.gripper[0] == 0.0 and 0 in st.failed
+    assert st.reference is None  # holding while the jaws open
+    StepTask(core, st, Obs(1.2, q, [ON_BAG]), q)
+    assert st.reference is None
+    StepTask(core, st, Obs(1.31, q, [ON_BAG]), q)
+    waypoints, _ = core.waypoints.references[-1]
+    np.testing.assert_allclose(waypoints[:4], [tp.lift[-1], tp.lift[0], tp.descend[1], tp.descend[0]])
+    np.testing.assert_allclose(waypoints[-1], Q_DROP)

@@ -3,7 +3,8 @@
 Before a tick's command is sent, the motion it commands until the next tick plus the braking
 that would follow is checked: edge by edge against the static scene (no contact, Drake's
 collision checker at zero padding), and sample by sample against the operator's capsules
-predicted for each time, inflated by the prediction's error bound. A motion is certified when
+predicted for each time, inflated by the human's position uncertainty and by the prediction's
+spread at that time. A motion is certified when
 it touches nothing static (or, where the arm already touches, goes no deeper) and never
 brings the robot closer to the operator than `d_stop`
 (or, where it already is closer, not closer than it is), or, where the operator is predicted to
@@ -24,7 +25,7 @@ from hrc_planner.planning.robot_model import SphereCapsuleDistances
 from hrc_planner.planning.types import Mode
 
 SAMPLE_S = 0.02  # spacing of the certified samples [s]
-EVASION_GAIN_M = 0.01  # an evasion is certified when it keeps this much more margin than braking [m]
+EVASION_GAIN_M = 0.002  # an evasion is certified when it keeps this much more margin than braking [m]
 HELD_MODES = (Mode.DETACH, Mode.CARRY, Mode.LOWER, Mode.RELEASE)  # the target moves with the hand
 AT_GRASP_MODES = (Mode.DESCEND, Mode.GRIP)  # the target's stipe between the pads
 
@@ -87,9 +88,8 @@ def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: fl
     if pred is None:
         return Verdict(True)
     body = core.view.body
-    inflate = s.separation.human_uncertainty
-    if pred.spread is not None and np.any(np.isfinite(pred.spread)):
-        inflate += float(np.nanmax(pred.spread))
+    # [T, C]: the uncertainty of the human's position, and the prediction's own error at each time.
+    inflate = s.separation.human_uncertainty + core.view.SpreadAt(pred, times)
     partner = core.view.PartnerMask(len(body.capsules), meeting)
     threshold = np.where(partner, 0.5 * s.hand_allowance, s.d_stop)
     poses = [body.segments(pred.all_at(tk)) for tk in times]
@@ -97,10 +97,10 @@ def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: fl
     def worst(qs) -> np.ndarray:
         """[T] the smallest predicted margin over the capsules at each sample."""
         out = []
-        for qk, (a, b, r) in zip(qs, poses):
+        for qk, (a, b, r), widen in zip(qs, poses, inflate):
             model.kinematics.SetArmPositions(model.plant_context, qk)
             p_WS, _ = model.kinematics.Calc(model.plant_context)
-            d = SphereCapsuleDistances(p_WS, model.spheres.radius, a, b, r + inflate)[0].min(axis=0)  # [C]
+            d = SphereCapsuleDistances(p_WS, model.spheres.radius, a, b, r + widen)[0].min(axis=0)  # [C]
             out.append(float((d - threshold).min()))
         return np.array(out)
 

@@ -3,8 +3,8 @@
 Each tick:
 1. the operator view: capsules predicted for the knot times (a NaN prediction is replaced by
    the last valid one, widened; without one the arm brakes and holds), the operator's intent;
-2. safety: the measured clearance to the operator's current capsules. Below `d_stop` the task
-   pauses and the arm evades (the QP below pushes it away from the predicted capsules while
+2. safety: the measured clearance to the operator's current capsules. Within 3 cm of `d_stop`
+   the task pauses and the arm evades (the QP below pushes it away from the predicted capsules while
    holding its place otherwise); it resumes with hysteresis. Above it, speed and separation
    monitoring after ISO/TS 15066 scales the progress rate along the reference;
 3. the task state machine and the collaboration strategy (planning/task.py, strategies.py);
@@ -42,6 +42,18 @@ from hrc_planner.skeleton.body import CapsuleBodyModel
 
 # Modes in which the target's own geometry is out of the static scene (between the pads, or in the hand).
 _HOLDING = AT_GRASP_MODES + HELD_MODES
+# The arm evades when the measured clearance above `d_stop` falls below EVADE_ENTER_M, and
+# resumes its task once it is above EVADE_EXIT_M [m].
+EVADE_ENTER_M = 0.03
+EVADE_EXIT_M = 0.06
+# Modes whose straight reference the arm keeps to exactly (no evasion sideways): the pads
+# around a stipe (DESCEND, GRIP, DETACH) or a mushroom lowered into the crate (LOWER, RELEASE);
+# a meeting with the operator's hand (co-picking's DESCEND) keeps its hand rows.
+_ON_THE_PATH = (Mode.DESCEND, Mode.GRIP, Mode.DETACH, Mode.LOWER, Mode.RELEASE)
+
+# A plan the gate refuses for a static contact is solved again this many times, its distances
+# linearised at the refused plan (a second step of sequential convex programming).
+STATIC_RELINEARIZATIONS = 1
 
 
 class PlannerCore:
@@ -86,10 +98,9 @@ class PlannerCore:
             v_max=model.v_max * s.velocity_scale, a_max=model.a_max * s.acceleration_scale,
             d_safe=s.d_safe, static_margin=s.static_margin,
         )  # fmt: skip
-        self.view = OperatorView(body_model, s.max_prediction_age_s)
+        self.view = OperatorView(body_model, s.max_prediction_age_s, s.spread_sigmas, s.spread_window_s)
         self.monitor = SeparationMonitor(s.separation)
         self.strategy = MakeStrategy(s.mode)
-        self.waypoints = Waypoints(model, s, self.q_home, mushroom_geometries)
         self.grip_forces = None if grip_forces is None else [float(f) for f in grip_forces]
         # The drop pose as given (its yaw chosen to fit the hand into the crate), else any yaw.
         q_drop, ok = model.SolveIK(X_WDrop, self.q_home, angle_tolerance=0.1)
@@ -98,6 +109,9 @@ class PlannerCore:
         if not ok:
             raise ValueError("the crate drop pose is not reachable by the arm")
         self.q_drop = q_drop
+        # One hub: the drop turned half a turn about the approach axis was tried as a second one,
+        # and its carries detoured and its lowering into the crate was blocked more often.
+        self.waypoints = Waypoints(model, s, self.q_home, mushroom_geometries, q_hub=q_drop)
 
     # ------------------------------------------------------------------ state
     def Initialize(self, q: np.ndarray) -> PlannerState:
@@ -176,6 +190,8 @@ class PlannerCore:
         st = self._Copy(previous)
         st.diagnostics.time = t
         q_cmd, v_cmd = self.Commanded(st, t, obs.q)
+        if not (np.all(np.isfinite(q_cmd)) and np.all(np.isfinite(v_cmd))):
+            return self._Hold(st, t, q_cmd, v_cmd, "nan_state")  # nothing to plan from
         times = t + self.dt * np.arange(s.knots + 1)
         view = self.view.Predicted(obs.prediction, st.last_prediction, times)
         st.last_prediction, st.prediction = view.last_valid, view.prediction
@@ -194,7 +210,9 @@ class PlannerCore:
             meeting=self.strategy.IsMeeting(st.mode), d_stop=s.d_stop, hand_allowance=s.hand_allowance,
         )  # fmt: skip
         was_evading = st.evading
-        st.evading = clearance < (0.03 if st.evading else 0.0)
+        # The task pauses and the arm moves away before the stop distance is reached (the
+        # operator keeps coming while the arm accelerates), and resumes with hysteresis.
+        st.evading = clearance < (EVADE_EXIT_M if st.evading else EVADE_ENTER_M)
         if was_evading and not st.evading:
             st.reference = None  # resume the phase from where the evasion left the arm
 
@@ -203,28 +221,38 @@ class PlannerCore:
         st.removed = st.removed | {m for m, x in enumerate(obs.status) if x != MushroomStatus.ON_BAG}
         meeting = self.strategy.IsMeeting(st.mode)
         if meeting and operator is not None:
-            offsets = self.view.MarginOffsets(len(operator.radius), True, s.d_safe, s.hand_allowance)
+            offsets = self.view.MarginOffsets(np.shape(operator.radius)[-1], True, s.d_safe, s.hand_allowance)
             operator = OperatorPrediction(operator.a, operator.b, operator.radius + offsets)
 
         rate = self._Rate(st, t)
         st.rate = rate
         st.diagnostics.speed_scale = 1.0 if st.safety is None else st.safety.speed_scale
-        result = self._SolveQp(st, q_cmd, v_cmd, times, rate, operator)
         d = st.diagnostics
         d.qp_ticks += 1
-        d.solve_ms, d.solve_ms_total = result.solve_ms, d.solve_ms_total + result.solve_ms
+        q_guess, solve_ms = None, 0.0
+        for _ in range(1 + STATIC_RELINEARIZATIONS):
+            result = self._SolveQp(st, q_cmd, v_cmd, times, rate, operator, q_guess)
+            solve_ms += result.solve_ms
+            if result.status.startswith("solver") or result.status == "nan_state":
+                break
+            # A plan whose operator slack is not ~0 is the QP's best effort to move away
+            # ("separation_violated"); like every plan it is executed only when certified.
+            candidate = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+                times, result.q.T, v_cmd, np.zeros(self.n)
+            )
+            tick = 1.0 / s.rate_hz
+            window = tick + BrakingTime(candidate.EvalDerivative(t + tick, 1)[:, 0], self.mpc.a_max)
+            verdict = Certify(self, st, obs, candidate, t, window, meeting=meeting)
+            if verdict.certified or verdict.reason != "static":
+                break
+            # The static rows are linearised at the previous plan; where the new plan moved
+            # far from it they were inexact: once more, linearised at the new plan.
+            q_guess = result.q
+        d.solve_ms, d.solve_ms_total = solve_ms, d.solve_ms_total + solve_ms
         if result.status.startswith("solver") or result.status == "nan_state":
-            return self._Hold(st, t, q_cmd, v_cmd, result.status, result.solve_ms)
-        # A plan whose operator slack is not ~0 is the QP's best effort to move away
-        # ("separation_violated"); like every plan it is executed only when certified.
-        candidate = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-            times, result.q.T, v_cmd, np.zeros(self.n)
-        )
-        tick = 1.0 / s.rate_hz
-        window = tick + BrakingTime(candidate.EvalDerivative(t + tick, 1)[:, 0], self.mpc.a_max)
-        verdict = Certify(self, st, obs, candidate, t, window, meeting=meeting)
+            return self._Hold(st, t, q_cmd, v_cmd, result.status, solve_ms)
         if not verdict.certified:
-            return self._ProtectiveStop(st, t, q_cmd, v_cmd, verdict.reason, result.solve_ms)
+            return self._ProtectiveStop(st, t, q_cmd, v_cmd, verdict.reason, solve_ms)
         st.diagnostics.certified = True
         st.trajectory = candidate
         self._Advance(st, t, q_cmd, rate)
@@ -237,7 +265,7 @@ class PlannerCore:
         st.plan = Plan(
             times=times, q=result.q, v0=v_cmd, target_id=st.target,
             mode="EVADE" if st.evading else st.mode.name, status=status_text,
-            meeting_time=meeting_time, solve_ms=result.solve_ms,
+            meeting_time=meeting_time, solve_ms=solve_ms,
             ee_path=np.array([self.model.X_WG(qk).translation() for qk in result.q]),
         )  # fmt: skip
         return self._Report(st)
@@ -260,18 +288,28 @@ class PlannerCore:
                 rate *= st.safety.speed_scale
         return rate
 
-    def _SolveQp(self, st: PlannerState, q_cmd, v_cmd, times, rate, operator):
+    def _SolveQp(self, st: PlannerState, q_cmd, v_cmd, times, rate, operator, q_guess=None):
+        """The tick's QP; its distances linearised at `q_guess` [K+1, n] (default: the last plan)."""
         K = self.settings.knots
         if st.evading or st.reference is None:
             q_ref = np.repeat(q_cmd[None], K + 1, 0)
         else:
             q_ref = st.reference.sample_positions(st.tau + rate * self.dt * np.arange(K + 1))
-        if st.trajectory is not None:
+        if q_guess is not None:
+            q_guess = np.asarray(q_guess, dtype=float)
+        elif st.trajectory is not None:
             q_guess = np.stack([st.trajectory.value(tk)[:, 0] for tk in times])
         else:
             q_guess = np.repeat(q_cmd[None], K + 1, 0)
         held = [st.target] if st.target is not None and st.mode in _HOLDING else []
         ignore = self.waypoints.Geometries([*held, *st.removed])
+        keep_to_path = st.mode in _ON_THE_PATH and not self.strategy.IsMeeting(st.mode)
+        if keep_to_path or times[0] < st.open_until:
+            # A stipe between the pads, or a mushroom lowered into the crate: a sideways evasion
+            # would push it against a pad, a neighbour or a wall. The plan keeps to its straight
+            # reference; where the operator is in its way the gate refuses it and the arm
+            # brakes along it.
+            operator = None
         problem = MpcProblem(
             q0=q_cmd, v0=v_cmd, q_ref=q_ref, q_guess=q_guess, operator=operator,
             static=lambda q: self.model.StaticLinearization(

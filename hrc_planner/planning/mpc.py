@@ -66,7 +66,8 @@ class MpcConfig:
 
 @dataclass
 class OperatorPrediction:
-    """Operator capsules at the knot times: a, b [K+1, C, 3], radius [C] (inflated by spread)."""
+    """Operator capsules at the knot times: a, b [K+1, C, 3], radius [C], or [K+1, C] where it
+    changes with time (widened by the prediction's spread)."""
 
     a: np.ndarray
     b: np.ndarray
@@ -125,6 +126,7 @@ def SolveMpc(
 
     # Linearised separation rows: A_k (q_k) >= lb_k - slack.
     rows_A, rows_lb, rows_k, rows_is_operator = [], [], [], []
+    radius = None if problem.operator is None else np.asarray(problem.operator.radius, dtype=float)
     for k in range(1, K + 1):
         qbar = problem.q_guess[k]
         if problem.operator is not None and kinematics is not None:
@@ -132,7 +134,7 @@ def SolveMpc(
             p_WS, J = kinematics.Calc(context)
             d, nrm = SphereCapsuleDistances(
                 p_WS, kinematics.spheres.radius,
-                problem.operator.a[k], problem.operator.b[k], problem.operator.radius,
+                problem.operator.a[k], problem.operator.b[k], radius[k] if radius.ndim == 2 else radius,
             )  # fmt: skip
             # Per capsule, the few closest spheres within reach carry the constraint.
             order = np.argsort(d, axis=0)[: config.pairs_per_capsule]  # [P, C]

@@ -46,9 +46,16 @@ class OperatorView:
         max_prediction_age_s: how long the last valid prediction stands in for an unusable one.
     """
 
-    def __init__(self, body: CapsuleBodyModel, max_prediction_age_s: float = 0.5):
+    def __init__(self, body: CapsuleBodyModel, max_prediction_age_s: float = 0.5, spread_sigmas: float = 1.0,
+                 spread_window_s: float = 0.4):  # fmt: skip
         self.body = body
         self.max_prediction_age_s = max_prediction_age_s
+        self.spread_sigmas = float(spread_sigmas)
+        self.spread_window_s = float(spread_window_s)
+        # Each capsule's two end joints, in the body model's joint order.
+        index = {n: i for i, n in enumerate(body.joint_names)}
+        self._ends = (np.array([index[c.joint_a] for c in body.capsules], int),
+                      np.array([index[c.joint_b] for c in body.capsules], int))  # fmt: skip
         # The operator's partner capsules at a meeting point: hands and forearms.
         self.hand_capsules = np.array(
             [i for i, c in enumerate(body.names) if c.endswith("_hand") or c.endswith("_forearm")], int
@@ -70,8 +77,9 @@ class OperatorView:
     ) -> PredictedCapsules:
         """Capsules at `times` [K+1]. An unusable prediction (NaN or missing joints) is replaced
         by the last valid one, widened by 5 cm plus 0.5 m/s times its age, while that is at most
-        `max_prediction_age_s` old; the spread, where given, widens the capsules by its largest
-        value."""
+        `max_prediction_age_s` old; the spread, where given, widens each capsule at each time by
+        its own value then (`SpreadAt`), up to `spread_window_s` ahead and by that value beyond:
+        the radius is [K+1, C]."""
         if prediction is None:  # no operator in this workcell
             return PredictedCapsules(None, None, last_valid)
         t = float(times[0])
@@ -88,9 +96,26 @@ class OperatorView:
             last_valid = pred
         poses = np.stack([pred.all_at(tk) for tk in times])  # [K+1, J, 3]
         a, b, r = self.body.segments(poses)
-        if pred.spread is not None and np.any(np.isfinite(pred.spread)):
-            widen += float(np.nanmax(pred.spread))
-        return PredictedCapsules(OperatorPrediction(a, b, r + widen), pred, last_valid)
+        # The spread as far ahead as the gate certifies (a tick and the braking), held beyond:
+        # the plan's later knots are replanned at every tick before they are reached.
+        spread_times = np.minimum(times, t + self.spread_window_s)
+        radius = r[None] + widen + self.SpreadAt(pred, spread_times)  # [K+1, C]
+        return PredictedCapsules(OperatorPrediction(a, b, radius), pred, last_valid)
+
+    def SpreadAt(self, prediction: Optional[PredictedMotion], times: np.ndarray) -> np.ndarray:
+        """[T, C] how much each capsule is widened at `times` [T] for the prediction's error: its
+        two end joints' larger spread (linear in time between the prediction's samples, held
+        beyond them), times `spread_sigmas`; zeros without a spread."""
+        times = np.asarray(times, dtype=float)
+        out = np.zeros((len(times), len(self.body.capsules)))
+        if prediction is None or prediction.spread is None or self.spread_sigmas <= 0:
+            return out
+        spread = self.BodyJoints(prediction.joint_names, np.asarray(prediction.spread)[..., None])
+        if spread is None:
+            return out
+        spread = np.nan_to_num(spread[..., 0], nan=0.0)  # [H, J]
+        per_joint = np.stack([np.interp(times, prediction.times, spread[:, j]) for j in range(spread.shape[1])], 1)
+        return self.spread_sigmas * np.maximum(per_joint[:, self._ends[0]], per_joint[:, self._ends[1]])
 
     def Current(self, skeleton: Optional[SkeletonFrame], fallback: Optional[OperatorPrediction]):
         """The operator's measured capsules (a, b [C, 3], r [C]), or the predicted ones for now
@@ -101,7 +126,7 @@ class OperatorView:
         if joints is not None and np.all(np.isfinite(joints)):
             return self.body.segments(joints)
         if fallback is not None:
-            return fallback.a[0], fallback.b[0], fallback.radius
+            return fallback.a[0], fallback.b[0], np.atleast_2d(fallback.radius)[0]
         return None
 
     def PartnerMask(self, n_capsules: int, meeting: bool) -> np.ndarray:

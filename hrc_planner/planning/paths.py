@@ -3,7 +3,8 @@
 The static scene is the planning model (shelf, bags, crates, pedestal, the mushrooms still on
 their bags, the robot itself), checked by Drake's `SceneGraphCollisionChecker` (configuration
 and edge checks with padding). A path between two configurations is the straight joint-space
-segment when that edge is free, else the detour through home when both its edges are, else
+segment when that edge is free, else the shortest detour through one of the via configurations
+(home, the hub over the crate) whose two edges are free, else
 OMPL's RRTConnect (with Drake's edge check as OMPL's motion
 validator) shortened by OMPL's path simplifier (by step counts, not time). Either way the path that is returned is the one the
 time parameterisation will follow: the natural cubic spline through its waypoints
@@ -55,7 +56,7 @@ class PathResult:
     """A planned path: waypoints [M, n] (None when no path was found), how, and its cost [ms]."""
 
     waypoints: Optional[np.ndarray]
-    method: str  # "straight", "rrt_connect", "start_in_collision", "goal_in_collision", "failed"
+    method: str  # "straight", "via", "rrt_connect", "start_in_collision", "goal_in_collision", "failed"
     ms: float
 
 
@@ -158,12 +159,15 @@ class PathPlanner:
         static: the padded static checker (planned paths keep `config.padding`).
         q_lower, q_upper: [n] joint limits.
         config: the path settings.
+        via: configurations [V, n] (or one [n]) for the deterministic detour, tried before a
+            search; of those whose two edges are free, the shortest detour (by the largest joint
+            travel) is taken.
     """
 
     def __init__(self, static: StaticChecker, q_lower: np.ndarray, q_upper: np.ndarray, config: PathConfig,
                  via: Optional[np.ndarray] = None):  # fmt: skip
         self.static = static
-        self.via = None if via is None else np.asarray(via, float)
+        self.via = np.zeros((0, len(q_lower))) if via is None else np.atleast_2d(np.asarray(via, float))
         self.q_lower, self.q_upper = np.asarray(q_lower, float), np.asarray(q_upper, float)
         self.config = config
 
@@ -181,10 +185,14 @@ class PathPlanner:
             if not (start_free and st.EdgeFree(q_start, q_goal, fingers)):
                 if not start_free:
                     return PathResult(None, "start_in_collision", 1e3 * (time.perf_counter() - t0))
-                if self.via is not None and st.EdgeFree(q_start, self.via, fingers) and st.EdgeFree(
-                    self.via, q_goal, fingers
-                ):  # the deterministic detour first: through the via configuration (home)
-                    poly, method = np.stack([q_start, self.via, q_goal]), "via_home"
+                # The deterministic detour first: through the nearest free via configuration.
+                def travel(v):
+                    return float(np.max(np.abs(v - q_start)) + np.max(np.abs(q_goal - v)))
+
+                for v in sorted(self.via, key=travel):
+                    if st.EdgeFree(q_start, v, fingers) and st.EdgeFree(v, q_goal, fingers):
+                        poly, method = np.stack([q_start, v, q_goal]), "via"
+                        break
                 else:
                     poly, method = self._Rrt(q_start, q_goal, fingers), "rrt_connect"
                 if poly is None:

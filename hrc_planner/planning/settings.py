@@ -70,6 +70,11 @@ class PlannerConfig:
         handover_rest_tolerance: a predicted hand within this of its end is at rest [m].
         release_clearance: the carried mushroom's lowest point is lowered to this height above
             the crate's floor or the mushrooms already in it before the gripper opens [m].
+        spread_sigmas: the operator's capsules are widened, in the QP and the certification
+            gate, by this many times the prediction's spread (1-sigma per axis, per joint and
+            time) at each knot or sample time; 0 ignores the spread.
+        spread_window_s: the QP's capsules carry the spread this far ahead (about a tick and
+            the braking the gate certifies) and that value beyond [s].
     """
 
     mode: str = "independent"
@@ -86,8 +91,8 @@ class PlannerConfig:
     pregrasp_distance: float = 0.09
     lift_distance: float = 0.05
     grip_force_n: float = 15.0
-    grip_time_s: float = 0.4
-    release_time_s: float = 0.5
+    grip_time_s: float = 0.3
+    release_time_s: float = 0.3
     stall_timeout_s: float = 2.5
     relink_s: float = 0.6
     max_prediction_age_s: float = 0.5
@@ -104,6 +109,8 @@ class PlannerConfig:
     handover_standoff: float = 0.10
     handover_rest_tolerance: float = 0.01
     release_clearance: float = 0.012
+    spread_sigmas: float = 1.0
+    spread_window_s: float = 0.4
 
     @property
     def dt(self) -> float:
@@ -135,7 +142,8 @@ class PlannerConfig:
                      "co_picking_reach_radius", "handover_standoff", "handover_rest_tolerance",
                      "release_clearance"):  # fmt: skip
             check(getattr(self, name) > 0, name, "must be > 0")
-        for name in ("max_prediction_age_s", "operator_claim_radius", "operator_keepout"):
+        for name in ("max_prediction_age_s", "operator_claim_radius", "operator_keepout", "spread_sigmas",
+                     "spread_window_s"):
             check(getattr(self, name) >= 0, name, "must be >= 0")
         check(0.0 < self.intent_probability <= 1.0, "intent_probability", "must be in (0, 1]")
         check(0.0 < self.hand_allowance <= self.d_safe, "hand_allowance", "must be in (0, d_safe]")

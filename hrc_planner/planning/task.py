@@ -2,8 +2,9 @@
 
 APPROACH goes to the pre-grasp, DESCEND straight in along the grasp's approach axis, GRIP
 closes with the force setpoint, DETACH pulls out along the stipe, CARRY goes to the crate,
-RELEASE opens. RETREAT backs out to the pre-grasp and home when a target is given up (the
-operator claims it, the gripper missed, the plan stalls). The collaboration strategy
+RELEASE opens. RETREAT backs out to the pre-grasp and to the hub over the crate when a target
+is given up (the operator claims it, the gripper missed, the plan stalls); IDLE without a target
+waits at the hub, on the robot's side of the workcell, away from the operator's reach. The collaboration strategy
 (planning/strategies.py) picks the target and decides the mode-specific transitions.
 
 `StepTask` changes the `PlannerState` it is given (the tick's own copy) and nothing else.
@@ -21,6 +22,7 @@ from hrc_planner.planning.types import Mode, MushroomStatus, Observation, Planne
 OPEN = (0.0, 0.08, 0.0)  # gripper command: open wide, no force
 LOWER_TIMEOUT_S = 3.0  # a lowering held short this long lets go where it is [s]
 CLOSED_FINGER = 0.006  # each finger's position closed on a stipe, for the carry path's checks [m]
+PARK_TOLERANCE_S = 0.5  # IDLE waits where it is when the hub is this close (travel time) [s]
 # Phases that move through free space: their reference is a planned path.
 _MOVING = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT)
 
@@ -34,8 +36,10 @@ def SetMode(st: PlannerState, mode: Mode, t: float) -> None:
 def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedTrajectory]:
     """The reference of the current phase, from the commanded configuration: a collision-free
     path (planning/paths.py) in free space, the IK's straight lines at the grasp. None when the
-    phase holds still (GRIP, RELEASE, IDLE at home) or when no free path was found."""
-    tp, wp, q_home = st.target_plan, core.waypoints, core.q_home
+    phase holds still (GRIP, RELEASE, IDLE by the hub) or when no free path was found."""
+    tp, wp = st.target_plan, core.waypoints
+    # Between picks the arm waits at its hub over the crate, out of the operator's way.
+    park = wp.NearestHub(q_cmd)
     open_fingers = 0.5 * min(st.gripper[1], 0.08)
     prefix, start = [], q_cmd
     if st.exit_via is not None and st.mode in (Mode.APPROACH, Mode.RETREAT, Mode.IDLE):
@@ -54,21 +58,28 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     if st.mode == Mode.DETACH and tp is not None:
         return wp.Reference(np.vstack([q_cmd, tp.lift[1:]]), slow=True)
     if st.mode == Mode.CARRY:
-        waypoints = path(core.q_drop, fingers=CLOSED_FINGER, held=st.target)
+        waypoints = path(wp.NearestHub(q_cmd), fingers=CLOSED_FINGER, held=st.target)
         return None if waypoints is None else wp.Reference(waypoints)
     if st.mode == Mode.LOWER and st.lower_to is not None:
         over = []
-        if st.exit_via is not None and hasattr(core, "model"):
-            # Still at the carry's height (not a re-timing on the way down): over the crate first.
-            z = core.model.X_WG(q_cmd).translation()[2]
-            if z >= core.model.X_WG(st.exit_via).translation()[2] - 0.01:
-                over = [st.exit_via]
-        return wp.Reference(np.vstack([q_cmd, *over, st.lower_to]), slow=True)
-    if st.mode == Mode.RETREAT or (st.mode == Mode.IDLE and np.linalg.norm(q_cmd - q_home) > 1e-3):
+        # Still at the carry's height (not a re-timing on the way down): over the crate first.
+        if st.exit_via is not None and wp.Height(q_cmd) >= wp.Height(st.exit_via) - 0.01:
+            over = [st.exit_via]
+        # At free-space speed: the way down was checked against the crate, and the mushroom is
+        # still in the hand (TOPP-RA brings it to rest at the release height).
+        return wp.Reference(np.vstack([q_cmd, *over, st.lower_to]))
+    if st.mode == Mode.IDLE and wp.TravelTime(start, park) <= PARK_TOLERANCE_S:
+        # Near the hub already (out of the crate after a release): wait there.
+        return wp.Reference(np.vstack([q_cmd, start])) if prefix else None
+    if st.mode in (Mode.RETREAT, Mode.IDLE):
         out = [*prefix, start]
-        if tp is not None and st.mode == Mode.RETREAT and np.linalg.norm(q_cmd - tp.descend[-1]) < 0.05:
-            out = [q_cmd, *tp.descend[::-1][1:]]  # out the way it came in: back along the approach
-        rest = wp.Path(out[-1], q_home, fingers=open_fingers, removed=st.removed, stats=st.diagnostics)
+        if tp is not None and st.mode == Mode.RETREAT:
+            # Out the way it came in: back along the pull-out and the approach.
+            if np.linalg.norm(q_cmd - tp.descend[-1]) < 0.05:
+                out = [q_cmd, *tp.descend[::-1][1:]]
+            elif len(tp.lift) > 1 and np.linalg.norm(q_cmd - tp.lift[-1]) < 0.05:
+                out = [q_cmd, *tp.lift[::-1][1:], *tp.descend[::-1][1:]]
+        rest = wp.Path(out[-1], park, fingers=open_fingers, removed=st.removed, stats=st.diagnostics)
         if rest is None:
             return None
         return wp.Reference(np.vstack([*out[:-1], rest]))
@@ -94,6 +105,11 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
     def give_up(failed: bool, keep_plan: bool = False):
         # From APPROACH the arm is clear of the bags: it may head for another target at once.
         st.reselect = st.mode == Mode.APPROACH
+        if st.mode in (Mode.GRIP, Mode.DETACH):
+            # The pads are on a stipe still on its bag: open before the arm moves, then back
+            # out along the pull-out and the approach (the target plan is kept for that).
+            st.open_until = t + s.release_time_s
+            keep_plan = True
         if failed:
             st.failed = st.failed | {target}
         st.target = None
@@ -180,7 +196,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         st.detach_request = None
     if strategy.meets_operator and st.mode in (Mode.APPROACH, Mode.DESCEND):
         strategy.RefreshMeeting(core, st, obs, st.prediction)
-    if st.reference is None:
+    if st.reference is None and t >= st.open_until:
         st.reference = PhaseReference(core, st, q_cmd)
         st.tau = 0.0
         if st.reference is not None:

@@ -201,6 +201,8 @@ class PlannerState:
     lag_since: Optional[float] = None  # since when the plan has lagged its reference [s]
     lower_to: Optional[np.ndarray] = None  # LOWER's end: the release pose in the crate [n]
     exit_via: Optional[np.ndarray] = None  # leave the crate straight up to here first [n]
+    # A target given up with the pads on its stipe: the jaws open first, the arm holds until then [s].
+    open_until: float = -np.inf
     # Mushrooms out of the planning scene (no longer on their bags) [ids].
     removed: frozenset = frozenset()
     # IK waypoints per (mushroom, approach side), found once.

@@ -26,17 +26,23 @@ _log = logging.getLogger(__name__)
 
 
 def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingConfig, TimingConfig]:
-    """The TOPP-RA configs of the free-space phases and of the slow ones (descend, pull-out)."""
+    """The TOPP-RA configs of the free-space phases and of the slow ones (descend, pull-out).
+
+    Free space at 85 % of the joint speeds and 60 % of their accelerations (the QP, which tracks
+    the reference at the full limits, keeps a margin to catch up after a slowed tick, and the
+    arm's tracking error stays within the paths' padding: at 95 % and 85 % the arm touched the
+    shelf on the way to a pre-grasp); the straight moves at the stipe at 35 % and 60 %."""
     s = settings
 
-    def timing(velocity_fraction: float) -> TimingConfig:
+    def timing(velocity_fraction: float, acceleration_fraction: float) -> TimingConfig:
         return TimingConfig(
             velocity_limits=list(model.v_max), acceleration_limits=list(model.a_max),
-            velocity_scale=velocity_fraction * s.velocity_scale, acceleration_scale=0.6 * s.acceleration_scale,
+            velocity_scale=velocity_fraction * s.velocity_scale,
+            acceleration_scale=acceleration_fraction * s.acceleration_scale,
             backend=s.timing_backend, grid_points=60,
         )  # fmt: skip
 
-    return timing(0.85), timing(0.25)
+    return timing(0.85, 0.6), timing(0.35, 0.6)
 
 
 def _Union(per_mushroom: Sequence[frozenset], mushrooms) -> frozenset:
@@ -48,6 +54,16 @@ def _Union(per_mushroom: Sequence[frozenset], mushrooms) -> frozenset:
     return out
 
 
+def _Distinct(configurations, tolerance: float = 1e-3) -> list:
+    """The configurations [n] in order, each once."""
+    out = []
+    for q in configurations:
+        q = np.asarray(q, dtype=float)
+        if all(np.max(np.abs(q - p)) > tolerance for p in out):
+            out.append(q)
+    return out
+
+
 class Waypoints:
     """IK waypoints and timed references over the planner's own model.
 
@@ -56,18 +72,31 @@ class Waypoints:
         settings: the planner settings (margins, distances, timing).
         q_home: [n] the arm's home configuration.
         mushroom_geometries: per mushroom, its geometry ids in the planning model.
+        q_hub: [n] where the arm comes from and returns to between picks (the drop pose over
+            the crate), or [H, n] several such (the same drop with the hand turned half a
+            turn); the IK branch of each grasp is chosen for the shortest round trip through
+            them (default: q_home).
     """
 
     def __init__(self, model: PlanningModel, settings: PlannerConfig, q_home: np.ndarray,
-                 mushroom_geometries: Optional[Sequence] = None):  # fmt: skip
+                 mushroom_geometries: Optional[Sequence] = None, q_hub: Optional[np.ndarray] = None):  # fmt: skip
         self.model = model
         self.settings = settings
         self.q_home = np.asarray(q_home, dtype=float)
+        # Where the arm comes from and goes back to between picks (the crate's drop pose).
+        hubs = self.q_home[None] if q_hub is None else np.atleast_2d(np.asarray(q_hub, dtype=float))
+        self.hubs = _Distinct(hubs)
+        self.q_hub = self.hubs[0]
         self.mushroom_geometries = [frozenset(g) for g in (mushroom_geometries or [])]
         self.mushroom_bodies = [model.BodiesOf(g) for g in self.mushroom_geometries]
         self.timing, self.slow_timing = MakeTimings(model, settings)
-        # Collision-free paths; blocked straight edges detour through home before any search.
-        self.paths = PathPlanner(model.static, model.q_lower, model.q_upper, model.path_config, via=self.q_home)
+        # Collision-free paths; blocked straight edges detour through home or the hub before any search.
+        self.paths = PathPlanner(model.static, model.q_lower, model.q_upper, model.path_config,
+                                 via=_Distinct([self.q_home, *self.hubs]))  # fmt: skip
+
+    def Height(self, q: np.ndarray) -> float:
+        """The gripper frame's height at arm configuration q [m]."""
+        return float(self.model.X_WG(q).translation()[2])
 
     def Bodies(self, mushrooms) -> frozenset:
         """The planning-model bodies of the given mushroom ids."""
@@ -185,6 +214,21 @@ class Waypoints:
         descend_s = self.Reference(descend, slow=True).duration
         return TargetPlan(descend[0], descend, np.array(lift), opening, X_WG, descend_s)
 
+    def TravelTime(self, q_a: np.ndarray, q_b: np.ndarray) -> float:
+        """A lower bound on the time from q_a to q_b at the joints' speed limits [s]."""
+        v = np.maximum(self.model.v_max * self.settings.velocity_scale, 1e-6)
+        return float(np.max(np.abs(np.asarray(q_b) - np.asarray(q_a)) / v))
+
+    def RoundTrip(self, plan: TargetPlan) -> float:
+        """Travel time from the nearest hub to the pre-grasp, from the pull-out's end to the
+        nearest hub, and the straight approach [s]."""
+        return (min(self.TravelTime(h, plan.q_pre) for h in self.hubs)
+                + min(self.TravelTime(plan.lift[-1], h) for h in self.hubs) + plan.descend_s)  # fmt: skip
+
+    def NearestHub(self, q: np.ndarray) -> np.ndarray:
+        """The hub [n] the arm reaches soonest from q."""
+        return min(self.hubs, key=lambda h: self.TravelTime(q, h))
+
     def ForMushroom(
         self, mushroom: int, grasps: list, q_seed: np.ndarray, *, cache: Optional[dict] = None,
         removed: frozenset = frozenset(), away_from=None, accept: Optional[Callable] = None,
@@ -193,8 +237,9 @@ class Waypoints:
         the wall time spent solving [ms] (0 when cached).
 
         Candidates are tried by quality, or, with `away_from` (the operator's arm [3]), on the
-        side away from the arm first; `accept(plan) -> bool` may reject a plan (then the next
-        candidate is tried). Results without `accept` are stored in `cache` per mushroom and
+        side away from the arm first; of the first candidate the arm can do, the IK branch (jaw
+        flip, seed) with the shortest `RoundTrip` is kept. `accept(plan) -> bool` may reject a
+        plan (then the next candidate is tried). Results without `accept` are stored in `cache` per mushroom and
         side (the caller's dict, changed in place).
         """
         candidates = [g for g in grasps if g.mushroom_id == mushroom]
@@ -206,22 +251,29 @@ class Waypoints:
             return cache[key], 0.0
         start = time.perf_counter()
         plan = None
+        seeds = _Distinct([*self.hubs, q_seed, self.q_home])
         for g in ordered:
+            # Both halves of the symmetric jaws, each from every seed: the IK branch with the
+            # shortest round trip hub -> pre-grasp, pull-out -> hub (a wrist turned half a turn
+            # costs a second of travel each way).
+            options = []
             for flip in (False, True):
                 X_WG = g.X_WG
                 if flip:  # the jaws are symmetric: the same grasp turned half a turn about z
                     X_WG = X_WG @ RigidTransform(RotationMatrix.MakeZRotation(np.pi))
-                # The pull-out is along the stipe toward the cap (x_G before any flip).
-                plan = self.Grasp(X_WG, g.opening, [q_seed, self.q_home], target=mushroom, removed=removed,
-                                  pull_out=g.X_WG.rotation().col(0))  # fmt: skip
-                if plan is not None and accept is not None and not accept(plan):
-                    _log.debug("mushroom %d grasp q=%.2f flip=%s: rejected", mushroom, g.quality, flip)
-                    plan = None
-                if plan is not None:
-                    break
-                _log.debug("mushroom %d grasp q=%.2f flip=%s: blocked", mushroom, g.quality, flip)
-            if plan is not None:
+                for seed in seeds:
+                    # The pull-out is along the stipe toward the cap (x_G before any flip).
+                    option = self.Grasp(X_WG, g.opening, [seed], target=mushroom, removed=removed,
+                                        pull_out=g.X_WG.rotation().col(0))  # fmt: skip
+                    if option is not None and accept is not None and not accept(option):
+                        _log.debug("mushroom %d grasp q=%.2f flip=%s: rejected", mushroom, g.quality, flip)
+                        option = None
+                    if option is not None:
+                        options.append(option)
+            if options:
+                plan = min(options, key=self.RoundTrip)
                 break
+            _log.debug("mushroom %d grasp q=%.2f: blocked", mushroom, g.quality)
         if accept is None and cache is not None:
             cache[key] = plan
         return plan, 1e3 * (time.perf_counter() - start)
