@@ -31,7 +31,8 @@ def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingCo
     Free space at 85 % of the joint speeds and 60 % of their accelerations (the QP, which tracks
     the reference at the full limits, keeps a margin to catch up after a slowed tick, and the
     arm's tracking error stays within the paths' padding: at 95 % and 85 % the arm touched the
-    shelf on the way to a pre-grasp); the straight moves at the stipe at 35 % and 60 %."""
+    shelf on the way to a pre-grasp); the straight moves at the stipe at 25 % and 60 % (a pad
+    that meets a stipe off its grasp point meets it slowly)."""
     s = settings
 
     def timing(velocity_fraction: float, acceleration_fraction: float) -> TimingConfig:
@@ -42,7 +43,7 @@ def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingCo
             backend=s.timing_backend, grid_points=60,
         )  # fmt: skip
 
-    return timing(0.85, 0.6), timing(0.35, 0.6)
+    return timing(0.85, 0.6), timing(0.25, 0.6)
 
 
 def _Union(per_mushroom: Sequence[frozenset], mushrooms) -> frozenset:
