@@ -287,3 +287,32 @@ def test_the_grasp_branch_with_the_shortest_round_trip_is_kept_whichever_half_of
     # Independently: the lower bound is the slowest joint's travel at its speed limit.
     q_a, q_b = Q_HOME, Q_HOME + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.61])
     assert wp.TravelTime(q_a, q_b) == pytest.approx(2.61 / model.v_max[6])
+
+
+@pytest.mark.parametrize("mode", ["DETACH", "CARRY"])
+def test_the_arm_keeps_to_its_pull_out_with_the_stipe_between_the_pads(model, mode):
+    """An operator's hand right beside the arm: carrying, the QP swerves away from it; pulling a
+    stipe out (pads closed on it, the stipe still on its bag) it keeps to the straight pull-out
+    (a swerve would squeeze the stipe against one pad), and the gate alone decides."""
+    from hrc_planner.planning.timing import TimeParameterizePath
+    from hrc_planner.planning.types import PlannerState
+
+    planner = MakePlanner(model)
+    core = planner.core
+    q0 = Q_HOME.copy()
+    q1 = Q_HOME + np.array([0.0, 0.08, 0.0, 0.1, 0.0, 0.0, 0.0])
+    reference = TimeParameterizePath(np.stack([q0, q1]), core.waypoints.slow_timing)
+    p_G = model.X_WG(q0).translation()
+    hand = p_G + np.array([0.0, 0.0, 0.10])  # 10 cm above the gripper: inside d_safe
+    pose = Arm(Far(), hand + [0.2, 0, 0.1], hand + [0.05, 0, 0], hand, hand - [0.05, 0, 0], hand + [0.4, 0, 0.2])
+    times = core.dt * np.arange(core.settings.knots + 1)
+    capsules = core.view.Predicted(Prediction(0.0, lambda _: pose), None, times).capsules
+    st = PlannerState(mode=Mode[mode], reference=reference, target=0)
+    result = core._SolveQp(st, q0, np.zeros(7), times, 1.0, capsules)
+    q_ref = reference.sample_positions(core.dt * np.arange(core.settings.knots + 1))
+    # The tracking itself is not exact (the acceleration penalty, a start at rest): a few mrad.
+    deviation = float(np.abs(result.q - q_ref).max())
+    if mode == "DETACH":
+        assert deviation < 0.005, deviation
+    else:
+        assert deviation > 0.03, deviation  # pushed away from the hand
