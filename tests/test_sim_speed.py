@@ -1,6 +1,6 @@
 """What keeps the closed loop fast without changing its physics: no camera work nobody reads,
-no state integrated for nothing, the welded mushrooms and the shelf out of the contact query
-until released, and the damage monitor's surface loads as the plain sums define them."""
+no state integrated for nothing, and the damage monitor's surface loads as the plain sums define
+them."""
 
 import dataclasses as dc
 
@@ -12,7 +12,6 @@ from pydrake.systems.framework import DiagramBuilder
 
 from hrc_planner.control.contacts import SurfaceLoads
 from hrc_planner.control.trials import BuildTrialDiagram, MakeTrialSchedule, SampleTrialMushrooms, TrialConfig
-from hrc_planner.sim.run import WorldManager
 from hrc_planner.sim.scenario import LoadScenario
 from hrc_planner.sim.station import AddCamera, MakeHrcStation
 
@@ -44,31 +43,6 @@ def test_nothing_is_integrated(station):
     context = station.diagram.CreateDefaultContext()
     assert context.num_continuous_states() == 0
     assert any(s.get_name() == "arm_feedforward_model" for s in station.diagram.GetSystems())
-
-
-def test_welded_mushrooms_and_the_shelf_are_filtered_until_released(station):
-    simulator = Simulator(station.diagram)
-    simulator.Initialize()
-    world = WorldManager(station, simulator)
-    plant = station.plant
-    shelf = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("grow_shelf", station.workcell.shelf))
-    mushroom = [plant.GetCollisionGeometriesForBody(b) for b in world.bodies]
-    robot = [g for b in plant.GetBodyIndices(station.robot) for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))]
-
-    def filtered(a, b) -> bool:
-        inspector = station.scene_graph.get_query_output_port().Eval(world.sg_context).inspector()
-        return inspector.CollisionFiltered(a, b)
-
-    assert filtered(mushroom[0][0], shelf[0]) and filtered(mushroom[0][1], mushroom[1][0])
-    assert not filtered(mushroom[0][0], robot[-1])  # the robot still meets them
-    world._Release(0)
-    assert not filtered(mushroom[0][0], shelf[0]) and not filtered(mushroom[0][1], mushroom[1][0])
-    assert filtered(mushroom[1][0], shelf[0]) and filtered(mushroom[1][0], mushroom[2][1])
-    # The operator's carry filter (everything against the carried mushroom) is independent.
-    world._SetCollisions(0, False)
-    assert filtered(mushroom[0][0], robot[-1])
-    world._SetCollisions(0, True)
-    assert not filtered(mushroom[0][0], robot[-1]) and not filtered(mushroom[0][0], shelf[0])
 
 
 def test_surface_loads_are_the_plain_sums():

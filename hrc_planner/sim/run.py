@@ -163,36 +163,12 @@ class WorldManager:
         self.op_crate = station.scenario.operator.crate
         self.d_stop = station.scenario.planner.d_stop
         self.margin_violations = 0
-        # While the welds hold, the mushrooms on their bags and the shelf never meet (every cap
-        # clears the bags, boards, posts and other caps as placed, and a weld gives way by
-        # microns): those pairs are left out of the contact query until a mushroom is released.
-        self.welded = np.full(self.n, bool(wc.attachments))
-        self._shelf_geometries = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("grow_shelf", wc.shelf))
-        self._on_bag_filter = None
-        self._FilterOnBag()
 
     # ------------------------------------------------------------------
     def _Release(self, i: int) -> None:
         wc = self.st.workcell
         if wc.attachments:
             self.st.plant.SetConstraintActiveStatus(self.plant_context, wc.attachments[i], False)
-            self.welded[i] = False
-            self._FilterOnBag()
-
-    def _FilterOnBag(self) -> None:
-        """Excludes the collisions among the shelf and the mushrooms still welded to it (one
-        transient declaration, replaced whenever a mushroom is released)."""
-        from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
-
-        manager = self.st.scene_graph.collision_filter_manager(self.sg_context)
-        if self._on_bag_filter is not None:
-            manager.RemoveDeclaration(self._on_bag_filter)
-            self._on_bag_filter = None
-        on_bag = [g for i in np.flatnonzero(self.welded) for g in self.st.plant.GetCollisionGeometriesForBody(self.bodies[i])]
-        if on_bag:
-            self._on_bag_filter = manager.ApplyTransient(
-                CollisionFilterDeclaration().ExcludeWithin(GeometrySet(self._shelf_geometries + on_bag))
-            )
 
     def _SetCollisions(self, i: int, enabled: bool) -> None:
         """Turns mushroom i's collisions off (while the operator carries it) or back on."""
