@@ -212,7 +212,9 @@ class PlannerCore:
         was_evading = st.evading
         # The task pauses and the arm moves away before the stop distance is reached (the
         # operator keeps coming while the arm accelerates), and resumes with hysteresis.
-        st.evading = clearance < (EVADE_EXIT_M if st.evading else EVADE_ENTER_M)
+        # At a meeting point the hand is meant to come close (its clearance is to the allowance).
+        enter = 0.0 if self.strategy.IsMeeting(st.mode) else EVADE_ENTER_M
+        st.evading = clearance < (EVADE_EXIT_M if st.evading else enter)
         if was_evading and not st.evading:
             st.reference = None  # resume the phase from where the evasion left the arm
 

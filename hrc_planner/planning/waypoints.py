@@ -203,9 +203,12 @@ class Waypoints:
         lift = [descend[-1]]
         if with_lift:
             out = R.col(0) if pull_out is None else np.asarray(pull_out, dtype=float)
-            for f in (0.5, 1.0):
-                X = RigidTransform(R, p + f * (s.lift_distance * out + np.array([0.0, 0.0, 0.03])))
-                q, ok = solve(X, lift[-1], angle_tolerance=0.15)
+            # First straight along the stipe with the hand's orientation held (the stipe breaks
+            # away in the first millimetres of the pull: a sideways or turning pull while it is
+            # still on its bag would press it into one pad), then up and out with the stipe free.
+            for offset, tolerance in ((0.5 * s.lift_distance * out, 0.02),
+                                      (s.lift_distance * out + np.array([0.0, 0.0, 0.03]), 0.15)):  # fmt: skip
+                q, ok = solve(RigidTransform(R, p + offset), lift[-1], angle_tolerance=tolerance)
                 if not ok:
                     return None
                 lift.append(q)
