@@ -57,6 +57,9 @@ class RobotConfig:
     q_home: list[float] = dc.field(
         default_factory=lambda: [0.0, -0.8, 0.0, -2.5, 0.0, 2.1, 0.785]
     )
+    # Where the arm is at the start: "crate" (over its crate, where it waits between picks, out
+    # of the operator's reach) or "home" (q_home, in front of the shelf).
+    start: str = "crate"
 
     # The robot works on mushrooms whose cap lies at x >= this; with the operator's
     # `zone_x_max` it sets the shared zone [m]. None: the whole shelf.
@@ -65,6 +68,7 @@ class RobotConfig:
     def validate(self, key: str) -> None:
         _check(len(self.base_xyz) == 3, f"{key}.base_xyz", "needs 3 numbers")
         _check(len(self.q_home) == 7, f"{key}.q_home", "needs the 7 arm joint angles")
+        _check(self.start in ("crate", "home"), f"{key}.start", "must be 'crate' or 'home'")
 
 
 ARM_MOTIONS = ("synthetic", "cmu")
