@@ -40,11 +40,7 @@ class FakeWaypoints:
     def __init__(self):
         self.references = []
         self.paths = []
-        self.hubs = [Q_DROP.copy()]  # the drop over the crate
-        self.q_hub = self.hubs[0]
-
-    def NearestHub(self, q):
-        return min(self.hubs, key=lambda h: self.TravelTime(q, h))
+        self.q_hub = Q_DROP.copy()  # the drop over the crate
 
     def Height(self, q):
         """The first joint stands in for the gripper's height."""

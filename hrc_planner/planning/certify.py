@@ -4,12 +4,11 @@ Before a tick's command is sent, the motion it commands until the next tick plus
 that would follow is checked: edge by edge against the static scene (no contact, Drake's
 collision checker at zero padding), and sample by sample against the operator's capsules
 predicted for each time, inflated by the human's position uncertainty and by the prediction's
-spread at that time. A motion is certified when
-it touches nothing static (or, where the arm already touches, goes no deeper) and never
-brings the robot closer to the operator than `d_stop`
-(or, where it already is closer, not closer than it is), or, where the operator is predicted to
-come closer whatever the arm does, when it keeps more margin than braking would (an evasion). An uncertified command is never
-executed: the arm brakes along the last certified plan (a protective stop after ISO 10218-1 /
+spread at that time. A motion is certified when it touches nothing static (or, where the arm
+already touches, goes no deeper) and never brings the robot closer to the operator than
+`d_stop` (or, where it already is closer, not closer than it is), or, where the operator is
+predicted to come closer whatever the arm does, when it keeps more margin than braking would
+(an evasion). An uncertified command is never executed: the arm brakes along the last certified plan (a protective stop after ISO 10218-1 /
 ISO/TS 15066), which was itself certified through its own braking.
 """
 

@@ -109,8 +109,6 @@ class PlannerCore:
         if not ok:
             raise ValueError("the crate drop pose is not reachable by the arm")
         self.q_drop = q_drop
-        # One hub: the drop turned half a turn about the approach axis was tried as a second one,
-        # and its carries detoured and its lowering into the crate was blocked more often.
         self.waypoints = Waypoints(model, s, self.q_home, mushroom_geometries, q_hub=q_drop)
 
     # ------------------------------------------------------------------ state

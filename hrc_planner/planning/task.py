@@ -39,7 +39,7 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     phase holds still (GRIP, RELEASE, IDLE by the hub) or when no free path was found."""
     tp, wp = st.target_plan, core.waypoints
     # Between picks the arm waits at its hub over the crate, out of the operator's way.
-    park = wp.NearestHub(q_cmd)
+    park = wp.q_hub
     open_fingers = 0.5 * min(st.gripper[1], 0.08)
     prefix, start = [], q_cmd
     if st.exit_via is not None and st.mode in (Mode.APPROACH, Mode.RETREAT, Mode.IDLE):
@@ -58,7 +58,7 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     if st.mode == Mode.DETACH and tp is not None:
         return wp.Reference(np.vstack([q_cmd, tp.lift[1:]]), slow=True)
     if st.mode == Mode.CARRY:
-        waypoints = path(wp.NearestHub(q_cmd), fingers=CLOSED_FINGER, held=st.target)
+        waypoints = path(park, fingers=CLOSED_FINGER, held=st.target)
         return None if waypoints is None else wp.Reference(waypoints)
     if st.mode == Mode.LOWER and st.lower_to is not None:
         over = []

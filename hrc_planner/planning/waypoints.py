@@ -74,9 +74,8 @@ class Waypoints:
         q_home: [n] the arm's home configuration.
         mushroom_geometries: per mushroom, its geometry ids in the planning model.
         q_hub: [n] where the arm comes from and returns to between picks (the drop pose over
-            the crate), or [H, n] several such (the same drop with the hand turned half a
-            turn); the IK branch of each grasp is chosen for the shortest round trip through
-            them (default: q_home).
+            the crate); the IK branch of each grasp is chosen for the shortest round trip from
+            it (default: q_home).
     """
 
     def __init__(self, model: PlanningModel, settings: PlannerConfig, q_home: np.ndarray,
@@ -85,15 +84,13 @@ class Waypoints:
         self.settings = settings
         self.q_home = np.asarray(q_home, dtype=float)
         # Where the arm comes from and goes back to between picks (the crate's drop pose).
-        hubs = self.q_home[None] if q_hub is None else np.atleast_2d(np.asarray(q_hub, dtype=float))
-        self.hubs = _Distinct(hubs)
-        self.q_hub = self.hubs[0]
+        self.q_hub = self.q_home if q_hub is None else np.asarray(q_hub, dtype=float)
         self.mushroom_geometries = [frozenset(g) for g in (mushroom_geometries or [])]
         self.mushroom_bodies = [model.BodiesOf(g) for g in self.mushroom_geometries]
         self.timing, self.slow_timing = MakeTimings(model, settings)
         # Collision-free paths; blocked straight edges detour through home or the hub before any search.
         self.paths = PathPlanner(model.static, model.q_lower, model.q_upper, model.path_config,
-                                 via=_Distinct([self.q_home, *self.hubs]))  # fmt: skip
+                                 via=_Distinct([self.q_home, self.q_hub]))  # fmt: skip
 
     def Height(self, q: np.ndarray) -> float:
         """The gripper frame's height at arm configuration q [m]."""
@@ -224,14 +221,8 @@ class Waypoints:
         return float(np.max(np.abs(np.asarray(q_b) - np.asarray(q_a)) / v))
 
     def RoundTrip(self, plan: TargetPlan) -> float:
-        """Travel time from the nearest hub to the pre-grasp, from the pull-out's end to the
-        nearest hub, and the straight approach [s]."""
-        return (min(self.TravelTime(h, plan.q_pre) for h in self.hubs)
-                + min(self.TravelTime(plan.lift[-1], h) for h in self.hubs) + plan.descend_s)  # fmt: skip
-
-    def NearestHub(self, q: np.ndarray) -> np.ndarray:
-        """The hub [n] the arm reaches soonest from q."""
-        return min(self.hubs, key=lambda h: self.TravelTime(q, h))
+        """Travel time hub -> pre-grasp plus pull-out end -> hub, and the straight approach [s]."""
+        return self.TravelTime(self.q_hub, plan.q_pre) + self.TravelTime(plan.lift[-1], self.q_hub) + plan.descend_s
 
     def ForMushroom(
         self, mushroom: int, grasps: list, q_seed: np.ndarray, *, cache: Optional[dict] = None,
@@ -255,7 +246,7 @@ class Waypoints:
             return cache[key], 0.0
         start = time.perf_counter()
         plan = None
-        seeds = _Distinct([*self.hubs, q_seed, self.q_home])
+        seeds = _Distinct([self.q_hub, q_seed, self.q_home])
         for g in ordered:
             # Both halves of the symmetric jaws, each from every seed: the IK branch with the
             # shortest round trip hub -> pre-grasp, pull-out -> hub (a wrist turned half a turn

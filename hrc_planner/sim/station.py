@@ -387,7 +387,7 @@ def MakeHrcStation(
     )  # fmt: skip
     planner.set_name("planner")
     if scenario.robot.start == "crate":  # the arm starts where it waits between picks
-        for joint, q in zip(arm_joints, planner.core.waypoints.q_hub):
+        for joint, q in zip(arm_joints, planner.core.q_drop):
             joint.set_default_positions([q])
     builder.Connect(plant.get_state_output_port(robot), planner.GetInputPort("robot_state"))
     if predictor is not None:
