@@ -68,19 +68,20 @@ runs:
   - name: abl_full_dct
     config: *astgcn
     set: {<<: *short, model_config: {channels: 32, layers: 4, dropout: 0.1, reduce_dim: 8, temporal_kernel: 3, output_dct: 10}, out_dir: runs/motion/ablation/full_dct}
-  - name: abl_full_no_occlusion
-    config: *astgcn
-    set: {<<: *short, mask_prob: 0.0, out_dir: runs/motion/ablation/full_no_occlusion}
   - name: abl_full_constant_lr
     config: *astgcn
     set: {<<: *short, optim: {lr: 0.002, batch_size: 32, steps: 5505, warmup_steps: 0, final_lr_ratio: 1.0, weight_decay: 1.0e-5}, out_dir: runs/motion/ablation/full_constant_lr}
-  - name: abl_full_batch64   # cheaper per window? same epochs at batch 64
-    config: *astgcn
-    set: {<<: *short, optim: {lr: 0.003, batch_size: 64, steps: 2760, warmup_steps: 150, final_lr_ratio: 0.02, weight_decay: 1.0e-5}, checkpoint_every: 184, eval_every: 184, out_dir: runs/motion/ablation/full_batch64}
   # 4. the CSO study: CSO vs TPE vs random, 30 evaluations of 300 steps each, top 3 promoted to 1,200 steps
   - name: study
     command: OMP_NUM_THREADS=1 .venv/bin/python bench/motion_study.py --out runs/motion/study --budget 30 --steps 300 --promote 3 --promote-steps 1200 > runs/motion/study.md
     done_file: runs/motion/study/summary.json
+  # 3b. the remaining ablation rows, after the study
+  - name: abl_full_no_occlusion
+    config: *astgcn
+    set: {<<: *short, mask_prob: 0.0, out_dir: runs/motion/ablation/full_no_occlusion}
+  - name: abl_full_batch64   # cheaper per window? same epochs at batch 64
+    config: *astgcn
+    set: {<<: *short, optim: {lr: 0.003, batch_size: 64, steps: 2760, warmup_steps: 150, final_lr_ratio: 0.02, weight_decay: 1.0e-5}, checkpoint_every: 184, eval_every: 184, out_dir: runs/motion/ablation/full_batch64}
   # 5. repeated runs: 5 seeds of the shipped ASTGCN and of the strongest baseline, 20 epochs
   - {name: seed_astgcn_0, config: *astgcn, set: {<<: *seeds, seed: 0, out_dir: runs/motion/seeds/astgcn_cmu/s0}}
   - {name: seed_simlpe_0, config: hrc_planner/motion/configs/cmu_simlpe.yaml, set: {<<: *seeds, seed: 0, out_dir: runs/motion/seeds/simlpe_cmu/s0}}

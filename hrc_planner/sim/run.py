@@ -45,7 +45,7 @@ class RunMetrics:
     picked_robot: int = 0
     picked_operator: int = 0
     dropped: int = 0
-    cycle_time_s: Optional[float] = None  # mean robot cycle: mushroom first targeted -> in the crate
+    cycle_time_s: Optional[float] = None  # mean robot cycle: mushroom first targeted -> let go in the crate
     min_separation_m: Optional[float] = None  # robot geometry to operator capsules
     robot_operator_contacts: int = 0  # contact episodes (separation <= 0)
     peak_force_n: float = 0.0  # largest single contact force on any mushroom [N]
@@ -233,8 +233,8 @@ class WorldManager:
                 if np.all(p >= self.crate_lo) and np.all(p <= self.crate_hi):
                     self.status[i] = IN_CRATE
                     self.picked_robot += 1
-                    if i in self.targeted_at:
-                        self.cycle_times.append(t - self.targeted_at[i])
+                    if i in self.targeted_at:  # the cycle ends where the jaws let go in the crate
+                        self.cycle_times.append(self.released_at[i] - self.targeted_at[i])
                 else:
                     self.status[i] = LOST
                     self.dropped += 1
