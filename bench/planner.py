@@ -32,6 +32,7 @@ import json
 import os
 import platform
 import time
+from typing import Optional
 
 import numpy as np
 
@@ -105,40 +106,35 @@ def _Percentile(x, q):
     return float(np.percentile(x, q)) if len(x) else float("nan")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenes", type=int, default=200)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--baseline-scenes", type=int, default=4)
-    parser.add_argument("--max-episode-s", type=float, default=8.0)
-    parser.add_argument("--horizon-s", type=float, default=4.0, help="exact prediction horizon [s]")
-    parser.add_argument("--lead-s", type=float, default=3.0, help="episode start before the reach [s]")
-    parser.add_argument("--verbose", action="store_true", help="print one line per scene")
-    args = parser.parse_args()
-    if args.scenes < 1:
-        parser.error("--scenes must be >= 1")
+@dataclasses.dataclass
+class Bench:
+    """The workcell every scene runs in (`MakeBench`): the default scenario's station, the two
+    planners (co-picking, independent), the grasps and caps, the picking operator's settings and
+    the mushrooms the robot can grasp from home."""
 
-    from tqdm import tqdm
+    scenario: object
+    station: object
+    grasps: object
+    caps: object
+    n_mush: int
+    planners: dict
+    op_cfg: object
+    horizon: np.ndarray
+    reachable: list
+    target: object  # mushroom index -> the robot's best grasp plan from home (IK, cached)
 
-    from hrc_planner.motion.types import PredictedMotion
-    from hrc_planner.planning.certify import AT_GRASP_MODES, HELD_MODES
-    from hrc_planner.planning.closed_loop import KinematicLoop
-    from hrc_planner.planning.kto_baseline import KtoBaselineConfig, SolveKtoBaseline
-    from hrc_planner.planning.robot_model import SphereCapsuleDistances
+
+def MakeBench(horizon_s: float = 4.0) -> Bench:
+    """Builds the scenes' workcell (`horizon_s`: the exact prediction's horizon)."""
     from hrc_planner.planning.system import PlannerSystem
-    from hrc_planner.planning.types import Mode, MushroomStatus
     from hrc_planner.sim.scenario import LoadScenario
     from hrc_planner.sim.station import MakeHrcStation
-    from hrc_planner.skeleton.frame import SkeletonFrame
-    from hrc_planner.skeleton.joints import PICKING_21
-    from hrc_planner.skeleton.picking import PickingOperator
 
     scenario = LoadScenario()
     station = MakeHrcStation(scenario)
     base = station.planner
     core = base.core
     model, body = core.model, core.view.body
-    ON_BAG, TAKEN_BY_OPERATOR = MushroomStatus.ON_BAG, MushroomStatus.TAKEN_BY_OPERATOR
     context = station.diagram.CreateDefaultContext()
     gs = station.grasp_source
     grasps = gs.GetOutputPort("grasp_candidates").Eval(gs.GetMyContextFromRoot(context))
@@ -160,11 +156,9 @@ def main() -> None:
     # It starts at the far end of its walk range, so the reach is seen (exact prediction) about
     # as early as the robot needs to be under way.
     x_min = op0.config.walk_x_range[0]
-    op_cfg = dataclasses.replace(
-        op0.config, walk_x_range=[x_min, 0.1], start_xy=[x_min, op0.config.start_xy[1]]
-    )
+    op_cfg = dataclasses.replace(op0.config, walk_x_range=[x_min, 0.1], start_xy=[x_min, op0.config.start_xy[1]])
     pc = scenario.predictor
-    horizon = pc.frame_dt * np.arange(1, int(round(args.horizon_s / pc.frame_dt)) + 1)
+    horizon = pc.frame_dt * np.arange(1, int(round(horizon_s / pc.frame_dt)) + 1)
     # Co-picking scenes use mushrooms the robot can grasp (from its home pose).
     ik_cache: dict = {}  # the IK of the robot's best grasp per mushroom, from home
 
@@ -174,8 +168,164 @@ def main() -> None:
     reachable = [m for m in range(n_mush) if target(m) is not None]
     if not reachable:
         raise SystemExit("no mushroom of the default workcell is reachable by the robot")
-    rng = np.random.default_rng(args.seed)
+    return Bench(scenario, station, grasps, caps, n_mush, planners, op_cfg, horizon, reachable, target)
+
+
+def RunScene(
+    bench: Bench,
+    scene: int,
+    rng: np.random.Generator,
+    *,
+    max_episode_s: float = 8.0,
+    lead_s: float = 3.0,
+    baseline_cases: Optional[list] = None,
+    baseline_scenes: int = 0,
+) -> dict:
+    """Runs scene `scene` (even: co-picking, odd: independent), drawing its operator and start
+    from `rng`. Returns its result (mode, success, contact_free, min_sep, meet_err,
+    static_contacts, protective_stops) plus the scene's `replan_ms`, `path_ms` and `tick_ms`
+    lists and its `trace`; appends baseline problems to `baseline_cases` (the first
+    `baseline_scenes` co-picking scenes, 3 each in all)."""
+    from hrc_planner.motion.types import PredictedMotion
+    from hrc_planner.planning.certify import AT_GRASP_MODES, HELD_MODES
+    from hrc_planner.planning.closed_loop import KinematicLoop
+    from hrc_planner.planning.robot_model import SphereCapsuleDistances
+    from hrc_planner.planning.types import Mode, MushroomStatus
+    from hrc_planner.skeleton.frame import SkeletonFrame
+    from hrc_planner.skeleton.joints import PICKING_21
+    from hrc_planner.skeleton.picking import PickingOperator
+
+    base = bench.station.planner
+    core = base.core
+    model, body = core.model, core.view.body
+    ON_BAG, TAKEN_BY_OPERATOR = MushroomStatus.ON_BAG, MushroomStatus.TAKEN_BY_OPERATOR
+    grasps, caps, n_mush, horizon = bench.grasps, bench.caps, bench.n_mush, bench.horizon
+    reachable, target, op0 = bench.reachable, bench.target, bench.station.operator
     kin, kctx = model.kinematics, model.plant_context
+    replan_ms, path_ms, tick_ms = [], [], []
+    mode = "co_picking" if scene % 2 == 0 else "independent"
+    planner = bench.planners[mode]
+    available = np.ones(n_mush, bool)
+    if mode == "co_picking":
+        m = reachable[int(rng.integers(len(reachable)))]
+        X = target(m).X_WG
+        op = MinimumJerkReach(m, X.translation(), X.rotation().col(2), rng)
+    else:
+        op = PickingOperator(bench.op_cfg, op0.targets, op0.approach_dirs, seed=int(rng.integers(1 << 30)))
+    op.update(0.0, available)
+    t_reach = op.reach_start_time if op.reach_start_time is not None else 0.0
+    t0 = round(max(0.0, t_reach - lead_s), 1)
+    # The robot waits between home and the pre-grasp of a random reachable mushroom.
+    ready = target(reachable[int(rng.integers(len(reachable)))]).q_pre
+    q0 = 0.5 * (core.q_home + ready) + rng.uniform(-0.1, 0.1, base.n)
+    status = np.full(n_mush, ON_BAG)
+    loop = KinematicLoop(planner, q0)
+    loop.SetInputs(grasps=grasps, caps=caps, status=status)
+    op_target = op.current_target
+    t_grip_op = None
+    gripped_at, arrived_at, robot_target = None, None, None
+    min_sep = np.inf
+    static_contacts, was_touching, path_queries = 0, False, 0
+    trace = []
+    n_ticks = int(round(max_episode_s * base.settings.rate_hz))
+    tick = 1.0 / base.settings.rate_hz
+    for k in range(n_ticks):
+        t = t0 + k * tick
+        for e in op.update(t, status == ON_BAG if mode == "independent" else available & (status == ON_BAG)):
+            if e.kind == "grip" and t_grip_op is None:
+                t_grip_op = e.time
+                op_target = e.mushroom_id
+            if e.kind == "detach" and status[e.mushroom_id] == ON_BAG:
+                status[e.mushroom_id] = TAKEN_BY_OPERATOR
+        times = t + horizon
+        loop.SetInputs(
+            predicted=PredictedMotion(times, op.poses(times), PICKING_21, model="oracle"),
+            skeleton=SkeletonFrame(t, op.pose(t), PICKING_21), status=status.copy(),
+        )  # fmt: skip
+        tick0 = time.perf_counter()
+        plan = loop.Step(t)
+        tick_ms.append(1e3 * (time.perf_counter() - tick0))
+        if loop.state.diagnostics.solve_ms > 0.0:  # the tick solved the QP (not a hold)
+            replan_ms.append(loop.state.diagnostics.solve_ms)
+        st = loop.state
+        trace.append(f"{t:.1f}:{plan.mode[:2]}{'' if st.target is None else st.target}"
+                     f"{'' if plan.status == 'ok' else '(' + plan.status[:12] + ')'}"
+                     f"{'' if st.intent.target_id is None else '/i' + str(st.intent.target_id)}"
+                     + (f"[{st.tau:.2f}/{st.reference.duration:.2f} r{st.rate:.2f} m{st.meeting_time or 0:.2f}]"
+                        if st.reference is not None else ""))  # fmt: skip
+        if (baseline_cases is not None and len(baseline_cases) < baseline_scenes * 3 and mode == "co_picking"
+                and st.mode == Mode.APPROACH):  # fmt: skip
+            if scene // 2 < baseline_scenes and st.target_plan is not None:
+                baseline_cases.append((loop.Commanded(t)[0], st.target_plan.q_pre, times, op.poses(times)))
+        if st.mode == Mode.GRIP and gripped_at is None:
+            gripped_at, robot_target = t, st.target
+        d = st.diagnostics
+        if d.path_queries > path_queries:  # this tick planned a path (in free space)
+            path_ms.append(d.path_ms)
+            path_queries = d.path_queries
+        # Contacts with the static scene (shelf, bags, crates, mushrooms on the bags) along the
+        # commanded motion, the target between the pads and a held mushroom excepted.
+        held = [st.target] if st.target is not None and st.mode in HELD_MODES else []
+        between = [st.target] if st.target is not None and st.mode in AT_GRASP_MODES else []
+        removed = [m for m in range(n_mush) if status[m] != ON_BAG]
+        touching = False
+        with model.contact.Ignoring(core.waypoints.Bodies(removed + held), core.waypoints.Bodies(between)):
+            for tau in t + np.arange(0.0, tick, 0.02):
+                touching |= not model.contact.ConfigFree(loop.Commanded(tau)[0], 0.5 * min(st.gripper[1], 0.08))
+        static_contacts += int(touching and not was_touching)
+        was_touching = touching
+        # True separation and arrival along the committed plan until the next tick.
+        for tau in t + np.arange(0.0, tick, 0.02):
+            q = loop.Commanded(tau)[0]
+            kin.SetArmPositions(kctx, q)
+            p_WS, _ = kin.Calc(kctx)
+            a, b, r = body.segments(op.pose(tau))
+            min_sep = min(min_sep, float(SphereCapsuleDistances(p_WS, model.spheres.radius, a, b, r)[0].min()))
+            if arrived_at is None and st.target_plan is not None and st.mode in (Mode.DESCEND, Mode.GRIP):
+                grasp = model.X_WG(st.target_plan.descend[-1]).translation()  # as the IK reached it
+                if np.linalg.norm(model.X_WG(q).translation() - grasp) < 0.001:
+                    arrived_at = tau
+        done_co = mode == "co_picking" and gripped_at is not None and status[robot_target] != ON_BAG
+        if done_co or (mode == "independent" and gripped_at is not None):
+            break
+        if mode == "co_picking" and t_grip_op is not None and status[op_target] != ON_BAG and gripped_at is None:
+            break  # the operator detached it before the robot held it
+    if mode == "co_picking":
+        success = gripped_at is not None and robot_target == op_target
+    else:
+        success = gripped_at is not None and robot_target != op.current_target
+    meet_err = None
+    if mode == "co_picking" and success and arrived_at is not None and t_grip_op is not None:
+        meet_err = abs(arrived_at - t_grip_op)
+    summary = (f"scene {scene} {mode} op_target={op_target} t_grip_op={t_grip_op} robot={robot_target} "
+               f"gripped={gripped_at} arrived={arrived_at} sep={min_sep:.3f} | " + " ".join(trace))  # fmt: skip
+    return dict(mode=mode, success=success, contact_free=min_sep > 0.0, min_sep=min_sep,
+                meet_err=meet_err, static_contacts=static_contacts,
+                protective_stops=loop.state.diagnostics.protective_stops,
+                replan_ms=replan_ms, path_ms=path_ms, tick_ms=tick_ms, trace=summary)  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--baseline-scenes", type=int, default=4)
+    parser.add_argument("--max-episode-s", type=float, default=8.0)
+    parser.add_argument("--horizon-s", type=float, default=4.0, help="exact prediction horizon [s]")
+    parser.add_argument("--lead-s", type=float, default=3.0, help="episode start before the reach [s]")
+    parser.add_argument("--verbose", action="store_true", help="print one line per scene")
+    args = parser.parse_args()
+    if args.scenes < 1:
+        parser.error("--scenes must be >= 1")
+
+    from tqdm import tqdm
+
+    from hrc_planner.planning.kto_baseline import KtoBaselineConfig, SolveKtoBaseline
+
+    bench = MakeBench(args.horizon_s)
+    base = bench.station.planner
+    model, body = base.core.model, base.core.view.body
+    rng = np.random.default_rng(args.seed)
 
     results = []
     replan_ms = []  # the receding-horizon QP of each tick
@@ -185,105 +335,15 @@ def main() -> None:
     baseline_cases = []
     wall0 = time.perf_counter()
     for scene in tqdm(range(args.scenes), desc="scenes"):
-        mode = "co_picking" if scene % 2 == 0 else "independent"
-        planner = planners[mode]
-        available = np.ones(n_mush, bool)
-        if mode == "co_picking":
-            m = reachable[int(rng.integers(len(reachable)))]
-            X = target(m).X_WG
-            op = MinimumJerkReach(m, X.translation(), X.rotation().col(2), rng)
-        else:
-            op = PickingOperator(op_cfg, op0.targets, op0.approach_dirs, seed=int(rng.integers(1 << 30)))
-        op.update(0.0, available)
-        t_reach = op.reach_start_time if op.reach_start_time is not None else 0.0
-        t0 = round(max(0.0, t_reach - args.lead_s), 1)
-        # The robot waits between home and the pre-grasp of a random reachable mushroom.
-        ready = target(reachable[int(rng.integers(len(reachable)))]).q_pre
-        q0 = 0.5 * (core.q_home + ready) + rng.uniform(-0.1, 0.1, base.n)
-        status = np.full(n_mush, ON_BAG)
-        loop = KinematicLoop(planner, q0)
-        loop.SetInputs(grasps=grasps, caps=caps, status=status)
-        op_target = op.current_target
-        t_grip_op = None
-        gripped_at, arrived_at, robot_target = None, None, None
-        min_sep = np.inf
-        static_contacts, was_touching, path_queries = 0, False, 0
-        trace = []
-        n_ticks = int(round(args.max_episode_s * base.settings.rate_hz))
-        tick = 1.0 / base.settings.rate_hz
-        for k in range(n_ticks):
-            t = t0 + k * tick
-            for e in op.update(t, status == ON_BAG if mode == "independent" else available & (status == ON_BAG)):
-                if e.kind == "grip" and t_grip_op is None:
-                    t_grip_op = e.time
-                    op_target = e.mushroom_id
-                if e.kind == "detach" and status[e.mushroom_id] == ON_BAG:
-                    status[e.mushroom_id] = TAKEN_BY_OPERATOR
-            times = t + horizon
-            loop.SetInputs(
-                predicted=PredictedMotion(times, op.poses(times), PICKING_21, model="oracle"),
-                skeleton=SkeletonFrame(t, op.pose(t), PICKING_21), status=status.copy(),
-            )  # fmt: skip
-            tick0 = time.perf_counter()
-            plan = loop.Step(t)
-            tick_ms.append(1e3 * (time.perf_counter() - tick0))
-            if loop.state.diagnostics.solve_ms > 0.0:  # the tick solved the QP (not a hold)
-                replan_ms.append(loop.state.diagnostics.solve_ms)
-            st = loop.state
-            trace.append(f"{t:.1f}:{plan.mode[:2]}{'' if st.target is None else st.target}"
-                         f"{'' if plan.status == 'ok' else '(' + plan.status[:12] + ')'}"
-                         f"{'' if st.intent.target_id is None else '/i' + str(st.intent.target_id)}"
-                         + (f"[{st.tau:.2f}/{st.reference.duration:.2f} r{st.rate:.2f} m{st.meeting_time or 0:.2f}]"
-                            if st.reference is not None else ""))
-            if len(baseline_cases) < args.baseline_scenes * 3 and mode == "co_picking" and st.mode == Mode.APPROACH:
-                if scene // 2 < args.baseline_scenes and st.target_plan is not None:
-                    baseline_cases.append((loop.Commanded(t)[0], st.target_plan.q_pre, times, op.poses(times)))
-            if st.mode == Mode.GRIP and gripped_at is None:
-                gripped_at, robot_target = t, st.target
-            d = st.diagnostics
-            if d.path_queries > path_queries:  # this tick planned a path (in free space)
-                path_ms.append(d.path_ms)
-                path_queries = d.path_queries
-            # Contacts with the static scene (shelf, bags, crates, mushrooms on the bags) along the
-            # commanded motion, the target between the pads and a held mushroom excepted.
-            held = [st.target] if st.target is not None and st.mode in HELD_MODES else []
-            between = [st.target] if st.target is not None and st.mode in AT_GRASP_MODES else []
-            removed = [m for m in range(n_mush) if status[m] != ON_BAG]
-            touching = False
-            with model.contact.Ignoring(core.waypoints.Bodies(removed + held), core.waypoints.Bodies(between)):
-                for tau in t + np.arange(0.0, tick, 0.02):
-                    touching |= not model.contact.ConfigFree(loop.Commanded(tau)[0], 0.5 * min(st.gripper[1], 0.08))
-            static_contacts += int(touching and not was_touching)
-            was_touching = touching
-            # True separation and arrival along the committed plan until the next tick.
-            for tau in t + np.arange(0.0, tick, 0.02):
-                q = loop.Commanded(tau)[0]
-                kin.SetArmPositions(kctx, q)
-                p_WS, _ = kin.Calc(kctx)
-                a, b, r = body.segments(op.pose(tau))
-                min_sep = min(min_sep, float(SphereCapsuleDistances(p_WS, model.spheres.radius, a, b, r)[0].min()))
-                if arrived_at is None and st.target_plan is not None and st.mode in (Mode.DESCEND, Mode.GRIP):
-                    grasp = model.X_WG(st.target_plan.descend[-1]).translation()  # as the IK reached it
-                    if np.linalg.norm(model.X_WG(q).translation() - grasp) < 0.001:
-                        arrived_at = tau
-            done_co = mode == "co_picking" and gripped_at is not None and status[robot_target] != ON_BAG
-            if done_co or (mode == "independent" and gripped_at is not None):
-                break
-            if mode == "co_picking" and t_grip_op is not None and status[op_target] != ON_BAG and gripped_at is None:
-                break  # the operator detached it before the robot held it
-        if mode == "co_picking":
-            success = gripped_at is not None and robot_target == op_target
-        else:
-            success = gripped_at is not None and robot_target != op.current_target
-        meet_err = None
-        if mode == "co_picking" and success and arrived_at is not None and t_grip_op is not None:
-            meet_err = abs(arrived_at - t_grip_op)
+        result = RunScene(bench, scene, rng, max_episode_s=args.max_episode_s, lead_s=args.lead_s,
+                          baseline_cases=baseline_cases, baseline_scenes=args.baseline_scenes)  # fmt: skip
+        replan_ms += result.pop("replan_ms")
+        path_ms += result.pop("path_ms")
+        tick_ms += result.pop("tick_ms")
+        trace = result.pop("trace")
         if args.verbose:
-            tqdm.write(f"scene {scene} {mode} op_target={op_target} t_grip_op={t_grip_op} robot={robot_target} "
-                       f"gripped={gripped_at} arrived={arrived_at} sep={min_sep:.3f} | " + " ".join(trace))
-        results.append(dict(mode=mode, success=success, contact_free=min_sep > 0.0, min_sep=min_sep,
-                            meet_err=meet_err, static_contacts=static_contacts,
-                            protective_stops=loop.state.diagnostics.protective_stops))  # fmt: skip
+            tqdm.write(trace)
+        results.append(result)
 
     # The baseline: a full trajectory optimisation from scratch on the same problems.
     cfg = KtoBaselineConfig(d_safe=base.settings.d_safe)
