@@ -322,7 +322,7 @@ def RunSoak(
     for stale in store.running_dir.glob("*.json"):  # a stopped part's runs in progress: they run again
         stale.unlink()
     executor = {"pool": "process", "ray": "ray", "sequential": "sequential"}[backend]
-    done = 0
+    done, total = 0, len(todo)
     while todo:
         tasks = [(None, {**dataclasses.asdict(s), "running": str(store.running_dir)}, s.seed) for s in todo]
         try:
@@ -334,7 +334,7 @@ def RunSoak(
                     done += 1
                     if log is not None:
                         w = record["worker"]
-                        log(f"[{done}/{len(tasks)}] {record['run_id']} {'ok' if record['ok'] else 'FAILED'} "
+                        log(f"[{done}/{total}] {record['run_id']} {'ok' if record['ok'] else 'FAILED'} "
                             f"{record['wall_s']:.1f} s, worker run {w['run']}, rss {w['rss_bytes'] / 2**20:.0f} MiB")  # fmt: skip
         except Exception as e:  # a worker died (BrokenProcessPool, Ray's worker errors)
             dead = _RecordDead(store, backend, part, f"{type(e).__name__}: {e}")
