@@ -20,7 +20,8 @@ Every run's result is one file, `<out>/runs/<run_id>.json`, written atomically: 
 metrics, the worker that ran it (id, pid, its run count and RSS after the run) and, for a run
 that failed, `"ok": false` and the traceback. Run the same command again and only the missing
 runs run (`--retry-failed` runs the failed ones again); a run id whose stored spec differs is
-refused. A worker that dies mid-run (a segfault) leaves its run's spec in `<out>/running/`; the
+refused, and so is a second soak in a folder one is running in (`--summary-only` prints the
+summary of the runs recorded so far and runs nothing). A worker that dies mid-run (a segfault) leaves its run's spec in `<out>/running/`; the
 run is recorded as failed and a fresh pool takes the rest.
 
 The checks per run: crash (an exception, or the worker died), robot-operator contacts (the
@@ -311,7 +312,15 @@ def RunSoak(
     and returns how many ran."""
     from hrc_planner.tuning.executors import make_executor
 
+    import fcntl
+
     store = SoakStore(out)
+    store.out.mkdir(parents=True, exist_ok=True)
+    lock = (store.out / ".lock").open("w")  # held until this returns (closed with the process)
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise SystemExit(f"error: another soak is running in {store.out}") from None
     records = store.Records()
     _CheckSpecs(store, specs, records)
     todo = [s for s in specs if s.run_id not in records or (retry_failed and not records[s.run_id]["ok"])]
@@ -344,6 +353,7 @@ def RunSoak(
                 log(f"worker died ({type(e).__name__}); recorded {dead} as failed, restarting the workers")
         records = store.Records()
         todo = [s for s in todo if s.run_id not in records or (retry_failed and records[s.run_id].get("part") != part)]
+    lock.close()
     return done
 
 
@@ -394,6 +404,8 @@ def Summarise(store: SoakStore, specs: Sequence[SoakSpec]) -> dict:
             "runs": len(rs), "crashes": len(rs) - len(ok),
             "robot_operator_contacts": sum(int(r["metrics"].get("robot_operator_contacts") or 0) for r in ok),
             "incomplete_metrics": sum(r["run_id"] in incomplete for r in ok),
+            "robot_static_contacts": sum(int(r["metrics"].get("robot_static_contacts",
+                                                              r["metrics"].get("static_contacts")) or 0) for r in ok),
             "min_separation_m": min(seps) if seps else None,
             "run_wall_s": round(sum(r["wall_s"] or 0.0 for r in rs), 1),
         }  # fmt: skip
@@ -439,6 +451,7 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
     parser.add_argument("--ray-physics", type=int, default=10, help="physics runs of the smaller grid on Ray")
     parser.add_argument("--ray-kinematic", type=int, default=40, help="kinematic scenes of the smaller grid on Ray")
     parser.add_argument("--retry-failed", action="store_true", help="run the recorded failures again")
+    parser.add_argument("--summary-only", action="store_true", help="print the summary so far; run nothing")
     args = parser.parse_args(argv)
     for flag in ("physics", "kinematic", "ray_physics", "ray_kinematic"):
         if getattr(args, flag) < 0:
@@ -458,12 +471,13 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
     store = SoakStore(args.out)
     store.out.mkdir(parents=True, exist_ok=True)
     for grid, backend in ((main_grid, args.backend), (ray_grid, "ray")):
-        if grid:
+        if grid and not args.summary_only:
             RunSoak(grid, store.out, backend=backend, workers=args.workers, retry_failed=args.retry_failed, log=log)
     summary = Summarise(store, main_grid + ray_grid)
     from hrc_planner.errors import JsonText, WriteJsonAtomic
 
-    WriteJsonAtomic(store.out / "summary.json", summary)
+    if not args.summary_only:
+        WriteJsonAtomic(store.out / "summary.json", summary)
     print(JsonText(summary))
     return summary
 

@@ -94,3 +94,13 @@ def test_summary_checks_on_synthetic_records(soak):
     assert soak._Missing(_Record(soak, "physics", 1, 1, min_separation_m=float("nan"))) == ["min_separation_m"]
     assert soak._Missing(_Record(soak, "physics", 1, 1, complete=False)) == ["complete"]
     assert soak._Missing(_Record(soak, "kinematic", 1, 1, replan_ms_p50=None)) == ["replan_ms_p50"]
+
+
+def test_a_folder_takes_one_soak_at_a_time(soak, tmp_path):
+    import fcntl
+
+    with (tmp_path / ".lock").open("w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(SystemExit, match="another soak is running"):
+            soak.RunSoak(soak.MakeSpecs(0, 1), tmp_path)
+    assert not (tmp_path / "runs").exists()
