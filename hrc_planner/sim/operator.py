@@ -1,7 +1,10 @@
 """Drake systems that put the picking operator into the workcell simulation.
 
 - `OperatorSource`: runs a `PickingOperator` at a periodic update; outputs its true skeleton
-  and its status (target, phase, events), and answers oracle queries of its future poses.
+  and its status (target, phase, events, hesitation), and answers oracle queries of its future
+  poses. It sees the robot's gripper (`gripper_position`) and reacts to it near its target.
+- `FramePosition`: a frame's position in world from the plant's body poses (the robot's
+  gripper, as the operator sees it).
 - `SkeletonObserver`: the robot's view of the skeleton: sampled, noisy, with occluded joints.
 - `AddOperatorGeometry` / `OperatorGeometry`: the operator's capsules in SceneGraph, posed
   from the skeleton, visible to illustration, perception and proximity queries but filtered
@@ -52,6 +55,9 @@ class OperatorStatus:
         holding: mushroom in the operator's hand, or None.
         reach_start_time: start of the current cycle's reach [s] (may be ahead), or None.
         events: every event so far, in time order.
+        hesitating: the mushroom the operator waits for (the robot's gripper near it), or None.
+        hesitation_s: total time spent hesitating so far [s].
+        switches: targets switched away from because of the gripper.
     """
 
     time: float = 0.0
@@ -60,6 +66,9 @@ class OperatorStatus:
     holding: Optional[int] = None
     reach_start_time: Optional[float] = None
     events: tuple[OperatorEvent, ...] = ()
+    hesitating: Optional[int] = None
+    hesitation_s: float = 0.0
+    switches: int = 0
 
 
 @dataclass(frozen=True)
@@ -78,6 +87,8 @@ class OperatorSource(LeafSystem):
 
     Input ports:
         mushroom_available: abstract np.ndarray[bool] [N]; unconnected means all available.
+        gripper_position: [3] the robot's gripper in world [m]; unconnected means no robot in
+            view (the operator reacts to it only with `hesitation_distance` > 0).
     Output ports:
         skeleton: abstract `SkeletonFrame`, the true pose at the context time (exact at each
             update, linearly interpolated within a period: sub-millimetre at 60 Hz), or with
@@ -115,6 +126,7 @@ class OperatorSource(LeafSystem):
         self._available = self.DeclareAbstractInputPort(
             "mushroom_available", AbstractValue.Make(np.ones(self._n, dtype=bool))
         )
+        self._gripper = self.DeclareVectorInputPort("gripper_position", 3)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Update)
         self.DeclarePeriodicUnrestrictedUpdateEvent(update_period, 0.0, self._Update)
         state_ticket = {self.abstract_state_ticket(self._state_index)}
@@ -147,7 +159,8 @@ class OperatorSource(LeafSystem):
     def _Update(self, context, state):
         op = copy.deepcopy(self.operator(context))
         t = context.get_time()
-        op.update(t, self._Available(context))
+        gripper = self._gripper.Eval(context) if self._gripper.HasValue(context) else None
+        op.update(t, self._Available(context), gripper)
         times = np.array([t, t + self._period])
         state.get_mutable_abstract_state(self._state_index).set_value(op)
         state.get_mutable_abstract_state(self._knots_index).set_value(_PoseKnots(times, op.poses(times)))
@@ -168,11 +181,37 @@ class OperatorSource(LeafSystem):
     def CalcStatus(self, context, output):
         op = self.operator(context)
         output.set_value(OperatorStatus(op.time, op.phase, op.current_target, op.holding,
-                                        op.reach_start_time, tuple(op.events)))  # fmt: skip
+                                        op.reach_start_time, tuple(op.events), op.hesitating,
+                                        op.hesitation_s, op.switches))  # fmt: skip
 
     def FuturePoses(self, context, times) -> np.ndarray:
         """[H, 21, 3] true poses at times [H] [s] along the operator's committed plan (oracle)."""
         return self.operator(context).poses(np.asarray(times, dtype=float))
+
+
+class FramePosition(LeafSystem):
+    """The position in world of one frame of a MultibodyPlant.
+
+    Input ports:
+        body_poses: the plant's `get_body_poses_output_port()` (abstract, one RigidTransform
+            per body).
+    Output ports:
+        position: [3] p_WF [m].
+
+    Args:
+        plant: the finalized plant; frame: one of its frames (e.g. the gripper's grasp frame).
+    """
+
+    def __init__(self, plant, frame):
+        super().__init__()
+        self._body = int(frame.body().index())
+        self._p_BF = frame.GetFixedPoseInBodyFrame().translation().copy()
+        self._poses = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
+        self.DeclareVectorOutputPort("position", 3, self.CalcPosition, prerequisites_of_calc={self._poses.ticket()})
+
+    def CalcPosition(self, context, output):
+        X_WB = self._poses.Eval(context)[self._body]
+        output.SetFromVector(X_WB.multiply(self._p_BF))
 
 
 @dataclass

@@ -33,8 +33,13 @@ from hrc_planner.skeleton.picking_body import (  # noqa: F401  (the channel layo
     SegmentArrays, _rot, _two_bone_ik, _unit,
 )
 
-PHASES: tuple[str, ...] = ("idle", "walk", "reach", "grip", "twist", "carry", "place", "return")
-EVENT_KINDS: tuple[str, ...] = ("reach_start", "grip", "detach", "place")
+PHASES: tuple[str, ...] = ("idle", "walk", "reach", "grip", "twist", "carry", "place", "return", "hesitate")
+# "hesitate", "resume" and "switch": the operator's reactions to the robot's gripper near its
+# target (`PickingOperator`, "Near the robot").
+EVENT_KINDS: tuple[str, ...] = ("reach_start", "grip", "detach", "place", "hesitate", "resume", "switch")
+# Bounds of a drawn reaction time [s]: no faster than a simple reaction, no slower than a
+# distracted one.
+REACTION_TIME_BOUNDS_S = (0.1, 1.5)
 
 
 
@@ -134,6 +139,14 @@ class OperatorConfig:
             within 0.7-1.5 times Fitts' law), in place of the minimum-jerk reach.
         choice_temperature: randomness of the target choice [m of walking/reach cost].
         idle_s: re-check period when nothing is reachable [s].
+        hesitation_distance: the robot's gripper within this distance of the operator's target
+            (before the grip) makes the operator react ("Near the robot" in `PickingOperator`);
+            0 ignores the robot [m].
+        reaction_time_s, reaction_time_sigma: median [s] and log-sd of the log-normal reaction
+            time drawn per reaction (kept within REACTION_TIME_BOUNDS_S).
+        switch_probability: chance that a reaction is a switch to another mushroom (else the
+            operator hesitates: stops and waits).
+        hesitation_max_s: the longest wait; still blocked then, the operator switches [s].
         seed: seed of all randomness.
     """
 
@@ -172,6 +185,11 @@ class OperatorConfig:
     reach_fraction: float = 0.92
     choice_temperature: float = 0.1
     idle_s: float = 0.5
+    hesitation_distance: float = 0.0
+    reaction_time_s: float = 0.35
+    reaction_time_sigma: float = 0.25
+    switch_probability: float = 0.5
+    hesitation_max_s: float = 2.0
     seed: int = 0
     # Reach profiles from real motion capture (hrc_planner.skeleton.mocap_reach.ReachLibrary):
     # when given, each reach to the pre-grip point follows one of them (drawn per cycle).
@@ -201,6 +219,17 @@ class OperatorConfig:
                 raise ValueError(f"OperatorConfig.{name} must be >= 0, got {v}")
         if self.speed > 5:
             raise ValueError(f"OperatorConfig.speed must be at most 5, got {self.speed}")
+        if not (np.isfinite(self.hesitation_distance) and 0 <= self.hesitation_distance <= 1.0):
+            raise ValueError(f"OperatorConfig.hesitation_distance must be in [0, 1] m, got {self.hesitation_distance}")
+        lo, hi = REACTION_TIME_BOUNDS_S
+        if not (np.isfinite(self.reaction_time_s) and lo <= self.reaction_time_s <= hi):
+            raise ValueError(f"OperatorConfig.reaction_time_s must be in [{lo}, {hi}] s, got {self.reaction_time_s}")
+        if not (np.isfinite(self.reaction_time_sigma) and 0 <= self.reaction_time_sigma <= 1.0):
+            raise ValueError(f"OperatorConfig.reaction_time_sigma must be in [0, 1], got {self.reaction_time_sigma}")
+        if not (np.isfinite(self.switch_probability) and 0 <= self.switch_probability <= 1):
+            raise ValueError(f"OperatorConfig.switch_probability must be in [0, 1], got {self.switch_probability}")
+        if not (np.isfinite(self.hesitation_max_s) and self.hesitation_max_s > 0):
+            raise ValueError(f"OperatorConfig.hesitation_max_s must be positive, got {self.hesitation_max_s}")
         if not 0.3 < self.reach_fraction < 1.0:
             raise ValueError(f"OperatorConfig.reach_fraction must be in (0.3, 1), got {self.reach_fraction}")
         for name, n in (("start_xy", 2), ("walk_x_range", 2), ("crate_position", 3)):
@@ -409,6 +438,31 @@ class _Timeline:
 class PickingOperator:
     """A picking operator advanced by the simulator (or offline) through `update`.
 
+    Choice: at the end of each cycle the operator picks, among the available mushrooms it can
+    reach, the one of least cost: walking distance to its stand + half the hand's distance to
+    it, plus `choice_temperature` times a seeded Gumbel draw (its own preference: nearest,
+    varied per seed and cycle).
+
+    Near the robot (with `hesitation_distance` d > 0 and the robot's gripper given to
+    `update`), the operator behaves as a person working beside a robot:
+    - it does not choose a mushroom the gripper is within d of;
+    - while walking to or reaching for its target (before the grip), when the gripper comes
+      within d of the target's grip point, it notices it after a reaction time (log-normal,
+      median `reaction_time_s`, log-sd `reaction_time_sigma`, drawn per reaction); if the
+      gripper is still within d then, it reacts: with `switch_probability` it *switches* (a
+      new choice from where it is, the blocked mushroom left out while the gripper is near
+      it), else it *hesitates*: it stops where it is (hand and body brought to rest) and waits;
+    - hesitating, it resumes the reach to the same mushroom one reaction time after the
+      gripper has left the d-ball (a new reach, `reach_start`), or switches after waiting
+      `hesitation_max_s` with the gripper still there; it also ends when the mushroom is taken.
+    Reaction times: human simple reaction times are about 0.2-0.25 s and choice reaction times
+    about 0.3-0.5 s (literature values: Luce, "Response Times", 1986; Hick, Q. J. Exp. Psychol.
+    4:11-26, 1952); noticing a robot and deciding to wait or switch is a choice, hence the
+    default median of 0.35 s with a log-sd of 0.25 (90 % of draws in 0.23-0.53 s).
+    Each reaction draws from its own seeded stream (seed, reaction number), so a run is
+    reproducible. Events "hesitate" (at the stop), "resume" and "switch" mark the reactions;
+    `hesitation_s` totals the time spent stopped, `switches` counts the switches.
+
     Args:
         config: the operator.
         targets: [N, 3] mushroom grip points in world [m].
@@ -460,6 +514,16 @@ class PickingOperator:
         self._gripped = False
         self._holding: Optional[int] = None
         self.body.reach_start_time: Optional[float] = None
+        # Near the robot (class docstring): the gripper last seen, a pending reaction
+        # (time it takes effect, target), a hesitation (target, start), when the waiting
+        # operator sees the gripper gone (resume time), and the totals.
+        self._gripper: Optional[np.ndarray] = None
+        self._notice: Optional[tuple[float, int]] = None
+        self._hesitation: Optional[tuple[int, float]] = None
+        self._clear_at: Optional[float] = None
+        self._n_reactions = 0
+        self._hesitation_done_s = 0.0
+        self.switches = 0
 
     # ----- public state -----
     @property
@@ -497,6 +561,17 @@ class PickingOperator:
         """"right" or "left": the arm of the current cycle."""
         return "right" if self._segments[self._tl.index(self._t)].arm_right else "left"
 
+    @property
+    def hesitating(self) -> Optional[int]:
+        """The mushroom the operator is waiting for (hesitating), or None."""
+        return None if self._hesitation is None else self._hesitation[0]
+
+    @property
+    def hesitation_s(self) -> float:
+        """Total time spent hesitating up to the last update [s] (a wait under way included)."""
+        ongoing = 0.0 if self._hesitation is None else self._t - self._hesitation[1]
+        return self._hesitation_done_s + max(ongoing, 0.0)
+
     def phase_at(self, t: float) -> str:
         return self._segments[self._tl.index(t)].phase
 
@@ -525,12 +600,14 @@ class PickingOperator:
         return self.body.compose(x, idx, times, self._tl.arrays)
 
     # ----- the simulator tick -----
-    def update(self, t: float, available) -> list[OperatorEvent]:
+    def update(self, t: float, available, gripper=None) -> list[OperatorEvent]:
         """Advance the state machine to time t [s].
 
         Args:
             t: current time [s], not before the last update.
             available: [N] bool, the mushrooms still on the shelf and free to pick.
+            gripper: [3] the robot's gripper in world [m], or None (no robot in view); used
+                only with `hesitation_distance` > 0 (class docstring, "Near the robot").
         Returns:
             The events whose time lies in (last update, t], in time order.
         """
@@ -541,15 +618,20 @@ class PickingOperator:
         if available.shape != (self.targets.shape[0],):
             raise ValueError(f"available must be [N={self.targets.shape[0]}] bool, got {available.shape}")
         available = available.astype(bool)
+        self._gripper = None
+        if gripper is not None and self.config.hesitation_distance > 0:
+            gripper = np.asarray(gripper, dtype=float).reshape(-1)
+            if gripper.shape != (3,):
+                raise ValueError(f"gripper must be a [3] position, got shape {gripper.shape}")
+            self._gripper = gripper if np.isfinite(gripper).all() else None
         out: list[OperatorEvent] = []
         if self._target is not None and not self._gripped and not available[self._target]:
             # The target was taken before the grip: keep what already happened, re-plan from t.
-            keep = [e for e in self._pending if e.kind == "reach_start" and e.time <= t]
-            out += keep
-            self.events += keep
-            self._pending = []
-            self._truncate(t)
+            self._EndHesitation(t)
+            out += self._Interrupt(t)
             self._plan_cycle(t, available)
+        elif self._gripper is not None:
+            out += self._React(t, available)
         while True:
             while self._pending and self._pending[0].time <= t:
                 e = self._pending.pop(0)
@@ -559,10 +641,112 @@ class PickingOperator:
             if t_end > t or self._pending:
                 break
             self._target, self._gripped, self.body.reach_start_time = None, False, None
+            self._EndHesitation(t_end)
             self._plan_cycle(t_end, available)
         self._t = t
         self._prune()
         return out
+
+    # ----- internals: near the robot -----
+    def _Interrupt(self, t) -> list[OperatorEvent]:
+        """Cuts the plan at t, keeping the reach starts already passed (returned, recorded)."""
+        keep = [e for e in self._pending if e.kind == "reach_start" and e.time <= t]
+        self.events += keep
+        self._pending = []
+        self._truncate(t)
+        return keep
+
+    def _ReactionTime(self) -> float:
+        cfg = self.config
+        self._n_reactions += 1
+        rng = np.random.default_rng((self._seed, 1, self._n_reactions))
+        rt = cfg.reaction_time_s * float(np.exp(cfg.reaction_time_sigma * rng.standard_normal()))
+        return float(np.clip(rt, *REACTION_TIME_BOUNDS_S))
+
+    def _Switches(self) -> bool:
+        rng = np.random.default_rng((self._seed, 2, self._n_reactions))
+        return bool(rng.random() < self.config.switch_probability)
+
+    def _Near(self, i: int) -> bool:
+        return bool(np.linalg.norm(self.targets[i] - self._gripper) < self.config.hesitation_distance)
+
+    def _EndHesitation(self, t: float) -> None:
+        if self._hesitation is not None:
+            self._hesitation_done_s += max(t - self._hesitation[1], 0.0)
+        self._hesitation, self._clear_at, self._notice = None, None, None
+
+    def _React(self, t: float, available) -> list[OperatorEvent]:
+        """The reactions to the gripper near the target (class docstring); returns events."""
+        cfg = self.config
+        if self._hesitation is not None:
+            i, since = self._hesitation
+            if self._Near(i):
+                self._clear_at = None
+                if t - since < cfg.hesitation_max_s:
+                    return []
+                return self._Switch(t, i, available)  # waited long enough: another one
+            if self._clear_at is None:
+                self._clear_at = t + self._ReactionTime()
+            if t < self._clear_at:
+                return []
+            self._EndHesitation(t)
+            out = self._Interrupt(t)
+            e = OperatorEvent(t, "resume", i)
+            self.events.append(e)
+            self._plan_cycle(t, available, prefer=i)
+            return out + [e]
+        i = self._target
+        gripping = any(e.kind == "grip" and e.time <= t for e in self._pending)
+        if i is None or self._gripped or gripping or self.phase_at(t) not in ("walk", "reach"):
+            self._notice = None
+            return []
+        if self._notice is None or self._notice[1] != i:
+            self._notice = (t + self._ReactionTime(), i) if self._Near(i) else None
+            return []
+        if t < self._notice[0]:
+            return []
+        self._notice = None
+        if not self._Near(i):  # gone by the time the operator reacts
+            return []
+        if self._Switches():
+            return self._Switch(t, i, available)
+        return self._Hesitate(t, i)
+
+    def _Switch(self, t: float, i: int, available) -> list[OperatorEvent]:
+        self._EndHesitation(t)
+        out = self._Interrupt(t)
+        e = OperatorEvent(t, "switch", i)
+        self.events.append(e)
+        self.switches += 1
+        self._plan_cycle(t, available)  # the gripper is near i: it is left out
+        return out + [e]
+
+    def _Hesitate(self, t: float, i: int) -> list[OperatorEvent]:
+        """Stops where it is (body and hand brought to rest) and waits for mushroom i."""
+        out = self._Interrupt(t)
+        x, v, a, arm_right, rest = self._state(t)
+        b = _Builder(t, x, v, a, arm_right, rest, self._step_length, self._Feet(x, self.pose(t)))
+        T = 0.25 / self.config.speed
+        end = {k: x[_CHANNELS[k]] + 0.5 * T * v[_CHANNELS[k]] for k in ("root", "yaw", "trunk", "hand", "hdir")}
+        b.add("hesitate", T, i, end=end)
+        b.add("hesitate", self.config.hesitation_max_s + self.config.idle_s, i)
+        reach_start = self.body.reach_start_time
+        self._commit(b, i, reach_start if reach_start is not None and reach_start <= t else None)
+        self._hesitation, self._clear_at = (i, t), None
+        e = OperatorEvent(t, "hesitate", i)
+        self.events.append(e)
+        return out + [e]
+
+    def _Feet(self, x: np.ndarray, pose: np.ndarray) -> list:
+        """Where the feet of `pose` [21, 3] are relative to the hips, in B at motion state x
+        (non-zero when re-planning mid-step)."""
+        c, s = np.cos(x[_YAW]), np.sin(x[_YAW])
+        R2 = np.array([[c, s], [-s, c]])
+        return [
+            np.append(R2 @ (pose[_J[f"{k}_ankle"], :2] - pose[_J[f"{k}_hip"], :2]),
+                      pose[_J[f"{k}_ankle"], 2] - self.anthropometry.ankle_height)
+            for k in ("l", "r")
+        ]  # fmt: skip
 
     # ----- internals: evaluation -----
     def _state(self, t):
@@ -640,10 +824,19 @@ class PickingOperator:
                 return stand, posture
         return None
 
-    def _choose(self, available, root_now, hand_W, arm_fixed):
+    def _choose(self, available, root_now, hand_W, arm_fixed, prefer=None):
         cfg = self.config
         arms = [arm_fixed] if arm_fixed is not None else (
             [True, False] if cfg.handedness == "both" else [cfg.handedness == "right"])  # fmt: skip
+        available = np.asarray(available, dtype=bool).copy()
+        if self._gripper is not None:  # not where the robot's gripper is
+            available &= np.linalg.norm(self.targets - self._gripper, axis=1) >= cfg.hesitation_distance
+        if prefer is not None and available[prefer]:  # resuming: the same mushroom, if it can
+            only = np.zeros_like(available)
+            only[prefer] = True
+            best = self._choose(only, root_now, hand_W, arm_fixed)
+            if best is not None:
+                return best
         best, best_cost = None, np.inf
         for i in np.nonzero(available)[0]:
             for arm_right in arms:
@@ -657,7 +850,7 @@ class PickingOperator:
                     best, best_cost = (int(i), arm_right), cost
         return best
 
-    def _plan_cycle(self, t, available):
+    def _plan_cycle(self, t, available, prefer=None):
         cfg = self.config
         self._n_plans += 1
         self._rng = np.random.default_rng((self._seed, self._n_plans))
@@ -665,15 +858,8 @@ class PickingOperator:
         root_now = x[_ROOT].copy()
         pose = self.pose(t)
         hand_W = pose[_J["r_hand" if arm_right else "l_hand"]]
-        # where the feet are now relative to the hips (non-zero when re-planning mid-step)
-        c, s = np.cos(x[_YAW]), np.sin(x[_YAW])
-        R2 = np.array([[c, s], [-s, c]])
-        foot0 = [
-            np.append(R2 @ (pose[_J[f"{k}_ankle"], :2] - pose[_J[f"{k}_hip"], :2]),
-                      pose[_J[f"{k}_ankle"], 2] - self.anthropometry.ankle_height)
-            for k in ("l", "r")
-        ]  # fmt: skip
-        choice = self._choose(available, root_now, hand_W, None if rest else arm_right)
+        foot0 = self._Feet(x, pose)
+        choice = self._choose(available, root_now, hand_W, None if rest else arm_right, prefer)
         b = _Builder(t, x, v, a, arm_right, rest, self._step_length, foot0)
         if choice is None:  # nothing to pick: stand (lowering a raised hand) and look again
             end, T = {"yaw": x[_YAW]}, cfg.idle_s
