@@ -9,7 +9,7 @@
     time_step: 0.002
     discrete_contact_approximation: sap
     contact_model: hydroelastic_with_fallback
-  robot:
+  robot: &robot
     base_xyz: [0.75, -0.50, 0.75]
     base_yaw_deg: 90.0
     zone_x_min: 0.45
@@ -123,3 +123,24 @@ handover:
   planner:
     <<: *planner
     mode: handover
+
+# Both work the whole shelf, and the operator is told nothing of the robot's target: it picks
+# by its own preference (nearest, seeded) wherever it can reach (its walking range is the
+# default's, x <= 0.15), and behaves as a person beside a robot: the robot's gripper within
+# 0.15 m of the mushroom it is heading for makes it hesitate, or switch to another one, after a
+# reaction time (hrc_planner.skeleton.picking.PickingOperator, "Near the robot"). Where the
+# robot does not foresee the operator, a conflict costs both of them time.
+shared_shelf:
+  <<: *defaults
+  robot:
+    <<: *robot
+    zone_x_min: null
+  operator:
+    <<: *operator
+    zone_x_max: 2.0
+    sees_robot_target: false
+    hesitation_distance: 0.15
+    reaction_time_s: 0.35
+    reaction_time_sigma: 0.25
+    switch_probability: 0.5
+    hesitation_max_s: 2.0

@@ -93,6 +93,20 @@ class OperatorConfig:
     # The operator leaves mushrooms whose cap lies beyond this x to the robot; the zone between
     # the robot's reach (x > ~0.4) and this bound is shared [m].
     zone_x_max: float = 0.55
+    # The operator is told the robot's target and leaves it alone (true); false: it is told
+    # nothing and may go for the mushroom the robot is going for (the shared shelf).
+    sees_robot_target: bool = True
+    # A person beside a robot (hrc_planner.skeleton.picking.PickingOperator, "Near the
+    # robot"): the robot's gripper within `hesitation_distance` of the mushroom the operator is
+    # heading for makes it hesitate (stop and wait, at most `hesitation_max_s`) or, with
+    # `switch_probability`, switch to another one, after a reaction time drawn per reaction
+    # (log-normal: median `reaction_time_s`, log-sd `reaction_time_sigma`; literature choice
+    # reaction times are about 0.3-0.5 s). 0 m: the operator ignores the robot.
+    hesitation_distance: float = 0.0  # [m]
+    reaction_time_s: float = 0.35  # [s]
+    reaction_time_sigma: float = 0.25
+    switch_probability: float = 0.5
+    hesitation_max_s: float = 2.0  # [s]
     crate: CrateConfig = dc.field(
         default_factory=lambda: CrateConfig(xyz=[-0.55, -0.45, 0.55])
     )
@@ -130,6 +144,12 @@ class OperatorConfig:
         _check(
             0 <= self.occlusion_probability < 1, f"{key}.occlusion_probability", "in [0, 1)"
         )
+        _check(isinstance(self.sees_robot_target, bool), f"{key}.sees_robot_target", "must be true or false")
+        _check(0 <= self.hesitation_distance <= 1.0, f"{key}.hesitation_distance", "in [0, 1] m (0: no hesitation)")
+        _check(0.1 <= self.reaction_time_s <= 1.5, f"{key}.reaction_time_s", "in [0.1, 1.5] s")
+        _check(0 <= self.reaction_time_sigma <= 1.0, f"{key}.reaction_time_sigma", "in [0, 1] (log-sd)")
+        _check(0 <= self.switch_probability <= 1, f"{key}.switch_probability", "in [0, 1]")
+        _check(self.hesitation_max_s > 0, f"{key}.hesitation_max_s", "must be > 0 s")
         _check(self.arm_motion in ARM_MOTIONS, f"{key}.arm_motion", f"must be one of {ARM_MOTIONS}")
         if self.arm_motion == "cmu":
             root = self.ResolvedMocapRoot()

@@ -59,17 +59,20 @@ class ShelfState(LeafSystem):
 
     Output ports: `mushroom_status` (np.ndarray[int] [N], `MushroomStatus` values) and
     `mushroom_available` (np.ndarray[bool] [N], what the operator may still reach for: on its
-    bag, not the robot's current target, and inside the operator's zone).
+    bag, inside the operator's zone and, when the operator sees the robot's target, not that).
 
     Args:
         n: number of mushrooms.
         operator_zone: [N] bool, the mushrooms the operator picks at all (default: all).
+        sees_reserved: the operator is told the robot's target (`operator.sees_robot_target`)
+            and leaves it alone; false: the reserved flags do not reach the operator.
     """
 
-    def __init__(self, n: int, operator_zone: Optional[np.ndarray] = None):
+    def __init__(self, n: int, operator_zone: Optional[np.ndarray] = None, sees_reserved: bool = True):
         super().__init__()
         self.n = n
         self.operator_zone = np.ones(n, dtype=bool) if operator_zone is None else np.asarray(operator_zone, bool)
+        self.sees_reserved = bool(sees_reserved)
         self._status = self.DeclareAbstractState(AbstractValue.Make(np.zeros(n, dtype=int)))
         self._reserved = self.DeclareAbstractState(AbstractValue.Make(np.zeros(n, dtype=bool)))
         self.DeclareStateOutputPort("mushroom_status", self._status)
@@ -80,7 +83,8 @@ class ShelfState(LeafSystem):
     def _CalcAvailable(self, context, output):
         status = context.get_abstract_state(self._status).get_value()
         reserved = context.get_abstract_state(self._reserved).get_value()
-        output.set_value((status == MushroomStatus.ON_BAG) & ~reserved & self.operator_zone)
+        available = (status == MushroomStatus.ON_BAG) & self.operator_zone
+        output.set_value(available & ~reserved if self.sees_reserved else available)
 
     def status(self, context) -> np.ndarray:
         return context.get_abstract_state(self._status).get_value()
@@ -174,6 +178,12 @@ def _OperatorConfig(scenario: Scenario):
         changes.update(height=op.height, anthropometry=None)
     if op.speed is not None:
         changes["speed"] = op.speed
+    # The operator's reactions to the robot's gripper near its target.
+    changes.update(
+        hesitation_distance=op.hesitation_distance, reaction_time_s=op.reaction_time_s,
+        reaction_time_sigma=op.reaction_time_sigma, switch_probability=op.switch_probability,
+        hesitation_max_s=op.hesitation_max_s,
+    )  # fmt: skip
     if op.arm_motion == "cmu":
         from hrc_planner.skeleton.mocap_reach import LoadCmuReachLibrary
 
@@ -237,11 +247,12 @@ def MakeHrcStation(
     body_model = CapsuleBodyModel(op_cfg.anthropometry)
     n_mush = len(specs)
     zone = np.array([spec.p_WCap[0] <= scenario.operator.zone_x_max for spec in specs])
-    shelf_state = builder.AddSystem(ShelfState(n_mush, zone))
+    shelf_state = builder.AddSystem(ShelfState(n_mush, zone, scenario.operator.sees_robot_target))
     shelf_state.set_name("shelf_state")
     if scenario.operator.enabled:
         from hrc_planner.sim.operator import (
             AddOperatorGeometry,
+            FramePosition,
             OperatorSource,
             SkeletonObserver,
             SkeletonObserverConfig,
@@ -254,6 +265,11 @@ def MakeHrcStation(
         source = builder.AddSystem(OperatorSource(operator))
         source.set_name("operator")
         builder.Connect(shelf_state.GetOutputPort("mushroom_available"), source.GetInputPort("mushroom_available"))
+        if op_cfg.hesitation_distance > 0:  # the operator sees where the robot's gripper is
+            gripper = builder.AddSystem(FramePosition(plant, plant.GetFrameByName(M.PANDA_GRASP_FRAME, robot)))
+            gripper.set_name("gripper_position")
+            builder.Connect(plant.get_body_poses_output_port(), gripper.GetInputPort("body_poses"))
+            builder.Connect(gripper.GetOutputPort("position"), source.GetInputPort("gripper_position"))
         # Sample the skeleton at the operator's update rate (as a motion tracker would), so the
         # plant's per-step geometry queries do not re-evaluate the operator's motion.
         skeleton_hold = builder.AddSystem(
