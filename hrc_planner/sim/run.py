@@ -30,6 +30,8 @@ from hrc_planner.errors import WriteBytesAtomic
 from hrc_planner.planning.types import MushroomStatus
 from hrc_planner.sim.scenario import Scenario
 from hrc_planner.sim.station import HrcStation, MakeHrcStation
+from hrc_planner.study.conflicts import MASKING_MODES, ConflictCounter, OperatorHeadingFor, RetreatCounter
+from hrc_planner.study.delays import ResponseTimeline
 
 ON_BAG, TAKEN_BY_OPERATOR, HELD_BY_ROBOT, IN_CRATE, LOST = (
     MushroomStatus.ON_BAG, MushroomStatus.TAKEN_BY_OPERATOR, MushroomStatus.HELD_BY_ROBOT,
@@ -72,10 +74,22 @@ class RunMetrics:
     throughput_per_min: float = 0.0  # mushrooms in either crate per minute (operator + robot)
     mushroom_cycle_time_s: Optional[float] = None  # mean over every completed pick, both agents
     operator_cycle_time_s: Optional[float] = None  # mean operator cycle: reach start -> placed
-    # Mean time from the start of an operator reach until the robot is next at a
-    # pre-configured grasp (pre-grasp pose, grasp angle and opening set); None without robot.
+    # The robot's response to the operator's reaches (hrc_planner.study.delays, docs/metrics.md
+    # "Response to the operator"): the mean delay from a reach the robot can respond to until
+    # it is at a fitting pre-configured grasp (censored at the window); None without robot.
     interaction_delay_s: Optional[float] = None
-    interaction_delays: int = 0  # reaches that gave an interaction delay
+    interaction_delays: int = 0  # reaches that gave an interaction delay (eligible, resolved)
+    response_rate: Optional[float] = None  # of those, the share answered by their deadline
+    single_cycle_s: Optional[float] = None  # mean reach onset -> the responding pick let go in the crate
+    single_cycles: int = 0
+    reaches_busy: int = 0  # reaches left out: the robot was busy at the onset
+    reaches_unreachable: int = 0  # ... it had nothing it could do
+    reaches_unresolved: int = 0  # ... their deadline lies after the run's end
+    # The shared shelf (docs/metrics.md).
+    conflicts: int = 0  # episodes of the robot's target = the mushroom the operator heads for
+    robot_retreats: int = 0  # targets the planner gave up before holding them (-> RETREAT)
+    operator_hesitation_s: float = 0.0  # time the operator stood waiting for the robot [s]
+    operator_switches: int = 0  # targets the operator switched away from (the gripper near)
     robot_idle_s: float = 0.0  # time the robot waited (IDLE or HOLD) [s]
     safety_stops: int = 0  # protective stops: episodes of evasion or separation-monitor stops
     # Collision-free, gentle handling (docs/metrics.md).
@@ -128,9 +142,14 @@ class WorldManager:
         self.robot_idle_s = 0.0
         self.safety_stops = 0
         self._stopped = False
-        self._last_mode = None
-        self.preconfigured_at: list[float] = []  # robot at a pre-configured grasp (-> DESCEND)
-        self.reach_onsets: list[float] = []  # operator reach starts
+        # The timelines of the response measures, the conflicts and the retreats; the task mode
+        # is the plan's mode with HOLD and EVADE (which interrupt it) left out.
+        self.response = ResponseTimeline(station.scenario.planner.mode)
+        self.conflict_counter = ConflictCounter()
+        self.retreat_counter = RetreatCounter()
+        self._task_mode = "HOLD"
+        self.robot_workspace = np.asarray(station.grasp_source.workspace, dtype=bool)
+        self.operator_status = None
         self._operator_reach: dict[int, float] = {}
         self.operator_cycle_times: list[float] = []
         self._last_capsule_d = None
@@ -220,9 +239,12 @@ class WorldManager:
         if stopped and not self._stopped:
             self.safety_stops += 1
         self._stopped = stopped
-        if plan.mode == "DESCEND" and self._last_mode != "DESCEND":
-            self.preconfigured_at.append(t)
-        self._last_mode = plan.mode
+        last_task_mode = self._task_mode
+        if plan.mode not in MASKING_MODES:
+            self._task_mode = plan.mode
+        if self._task_mode == "DESCEND" and last_task_mode != "DESCEND" and plan.target_id is not None:
+            self.response.Arrival(t, plan.target_id)  # at a pre-configured grasp
+        self.retreat_counter.Step(plan.mode, plan.target_id)
         # Robot-held mushrooms: released in the crate, or dropped.
         for i in np.flatnonzero(self.status == HELD_BY_ROBOT):
             if (plan.mode in ("RELEASE", "IDLE") or plan.target_id != i) and i not in self.released_at:
@@ -235,19 +257,26 @@ class WorldManager:
                     self.picked_robot += 1
                     if i in self.targeted_at:  # the cycle ends where the jaws let go in the crate
                         self.cycle_times.append(self.released_at[i] - self.targeted_at[i])
+                    self.response.Pick(self.released_at[i], int(i))
                 else:
                     self.status[i] = LOST
                     self.dropped += 1
                     st.damage_monitor.MarkDropped(self.damage_context, i)
+        self.response.Sample(t, self._task_mode, bool(np.any(self.status == HELD_BY_ROBOT)))
         # The operator's events.
+        heading_for = None
         if st.operator_source is not None:
             source_ctx = st.operator_source.GetMyContextFromRoot(self.root)
             status = st.operator_source.GetOutputPort("operator_status").Eval(source_ctx)
+            self.operator_status = status
+            heading_for = OperatorHeadingFor(status.phase, status.current_target)
             for e in status.events[self.n_events:]:
                 i = e.mushroom_id
                 if e.kind == "reach_start":
-                    self.reach_onsets.append(e.time)
+                    self.response.Reach(e.time, i, self._Reachable(i))
                     self._operator_reach.setdefault(i, e.time)
+                if e.kind == "detach":
+                    self.response.Detach(e.time, i)
                 if e.kind == "grip" and self.status[i] == ON_BAG:
                     self.status[i] = TAKEN_BY_OPERATOR
                 elif e.kind == "detach" and self.status[i] == TAKEN_BY_OPERATOR:
@@ -273,6 +302,7 @@ class WorldManager:
                     self.operator_holding,
                     RigidTransform(X.rotation(), hand - X.rotation().multiply(spec.X_WM().inverse().multiply(grip))),
                 )
+        self.conflict_counter.Step(t, plan.target_id, heading_for)
         # Robot-operator separation, and the force of any contact on the operator's body region.
         if st.operator_geometry is not None:
             per_capsule = self._Separation()
@@ -290,8 +320,8 @@ class WorldManager:
             if touching and not self._in_contact:
                 self.contacts += 1
             self._in_contact = touching
-        # Publish the shelf state to the operator and the planner.
-        # The operator sees where the robot is going and leaves that mushroom alone.
+        # Publish the shelf state to the operator and the planner. The robot's target is
+        # reserved: an operator told it (`operator.sees_robot_target`) leaves it alone.
         reserved = np.zeros(self.n, dtype=bool)
         if plan.target_id is not None:
             reserved[plan.target_id] = True
@@ -300,6 +330,15 @@ class WorldManager:
         st.damage_monitor.SetGripTargets(self.damage_context, reserved | (self.status == HELD_BY_ROBOT))
         if plan.mode == "HOLD":
             self.holds += 1
+
+    def _Reachable(self, target: int) -> bool:
+        """Whether the robot could respond to a reach for `target` now: in independent picking
+        some other mushroom in its workspace is still on the bags, in the meeting modes the
+        target is (hrc_planner.study.delays)."""
+        on_bag = (self.status == ON_BAG) & self.robot_workspace
+        if self.response.rule == "same":
+            return bool(on_bag[target])
+        return bool(np.delete(on_bag, target).any())
 
     def _PlaceInOperatorCrate(self, i: int, t: float) -> None:
         """Sets mushroom i down in the operator's crate, at rest and lying as a shiitake lies on a
@@ -423,8 +462,9 @@ def Simulate(
         station.damage_monitor.GetMyContextFromRoot(simulator.get_context())
     )
     op_forces = [c.force_n for c in report.operator_contacts]
-    delays = InteractionDelays(world.reach_onsets, world.preconfigured_at)
+    response = world.response.Metrics(duration)
     robot_on = station.scenario.planner.enabled
+    op_status = world.operator_status
     cycles = world.cycle_times + world.operator_cycle_times
     return RunMetrics(
         duration_s=duration,
@@ -457,8 +497,18 @@ def Simulate(
         throughput_per_min=60.0 * (world.picked_robot + world.picked_operator) / duration if duration > 0 else 0.0,
         mushroom_cycle_time_s=float(np.mean(cycles)) if cycles else None,
         operator_cycle_time_s=float(np.mean(world.operator_cycle_times)) if world.operator_cycle_times else None,
-        interaction_delay_s=float(np.mean(delays)) if robot_on and delays else None,
-        interaction_delays=len(delays) if robot_on else 0,
+        interaction_delay_s=response.interaction_delay_s if robot_on else None,
+        interaction_delays=response.interaction_delays if robot_on else 0,
+        response_rate=response.response_rate if robot_on else None,
+        single_cycle_s=response.single_cycle_s if robot_on else None,
+        single_cycles=response.single_cycles if robot_on else 0,
+        reaches_busy=response.busy if robot_on else 0,
+        reaches_unreachable=response.unreachable if robot_on else 0,
+        reaches_unresolved=response.unresolved if robot_on else 0,
+        conflicts=world.conflict_counter.conflicts,
+        robot_retreats=world.retreat_counter.retreats,
+        operator_hesitation_s=float(op_status.hesitation_s) if op_status is not None else 0.0,
+        operator_switches=int(op_status.switches) if op_status is not None else 0,
         robot_idle_s=float(world.robot_idle_s),
         safety_stops=world.safety_stops,
         robot_static_contacts=report.robot_static_contacts,
@@ -475,7 +525,9 @@ def Simulate(
 
 def InteractionDelays(reach_onsets, preconfigured_at) -> list[float]:
     """Per operator reach onset, the time until the robot is next at a pre-configured grasp
-    (onsets after the robot's last one give none) [s]."""
+    (onsets after the robot's last one give none) [s]: the earlier definition of the delay,
+    which counted every reach (`RunMetrics.interaction_delay_s` is now the response measure of
+    hrc_planner.study.delays)."""
     arrivals = np.sort(np.asarray(preconfigured_at, dtype=float))
     out = []
     for t0 in reach_onsets:

@@ -272,3 +272,71 @@ def FreeIntervals(times: Sequence[float], modes: Sequence[str], holding: Sequenc
     if start is not None:
         out.append((start, run_end))
     return out
+
+
+# Which arrival answers a reach, per collaboration (`planner.mode`).
+RULE_BY_PLANNER_MODE = {"independent": "other", "co_picking": "same", "handover": "same"}
+
+
+class ResponseTimeline:
+    """Records a run's timelines as the run loop samples them, for `ResponseDelays`.
+
+    The run loop (`hrc_planner.sim.run.WorldManager.Step`) calls `Sample` every step with the
+    planner's task mode and whether the robot holds a mushroom, `Arrival` when the planner
+    enters DESCEND (a pre-configured grasp) with its target, `Pick` when a robot-held mushroom
+    is let go in the crate, `Reach` at each operator reach onset and `Detach` when the operator
+    pulls a mushroom off. `Metrics` then gives the response measures.
+
+    Args:
+        planner_mode: the collaboration (`planner.mode`): its rule (`RULE_BY_PLANNER_MODE`),
+            and in co-picking a reach's deadline is the operator's detach of its target.
+        window_s: the longest delay counted.
+    """
+
+    def __init__(self, planner_mode: str = "independent", window_s: float = DEFAULT_WINDOW_S):
+        if planner_mode not in RULE_BY_PLANNER_MODE:
+            raise ValueError(f"planner_mode must be one of {sorted(RULE_BY_PLANNER_MODE)}, got {planner_mode!r}")
+        self.planner_mode = planner_mode
+        self.rule = RULE_BY_PLANNER_MODE[planner_mode]
+        self.window_s = window_s
+        self.times: list[float] = []
+        self.modes: list[str] = []
+        self.holding: list[bool] = []
+        self.arrivals: list[Preconfigured] = []
+        self.picks: list[Pick] = []
+        self._reaches: list[tuple[float, int, bool]] = []
+        self._detaches: dict[int, list[float]] = {}
+
+    def Sample(self, t: float, mode: str, holding: bool) -> None:
+        if self.times and t <= self.times[-1]:
+            return  # one sample per time
+        self.times.append(float(t))
+        self.modes.append(str(mode))
+        self.holding.append(bool(holding))
+
+    def Arrival(self, t: float, target: int) -> None:
+        self.arrivals.append(Preconfigured(float(t), int(target)))
+
+    def Pick(self, t: float, target: int) -> None:
+        self.picks.append(Pick(float(t), int(target)))
+
+    def Reach(self, onset: float, target: int, reachable: bool) -> None:
+        self._reaches.append((float(onset), int(target), bool(reachable)))
+
+    def Detach(self, t: float, target: int) -> None:
+        self._detaches.setdefault(int(target), []).append(float(t))
+
+    def Reaches(self) -> list[Reach]:
+        """The reaches, with their deadlines (co-picking: the operator's detach of the target)."""
+        out = []
+        for onset, target, reachable in self._reaches:
+            deadline = None
+            if self.planner_mode == "co_picking":
+                deadline = next((d for d in sorted(self._detaches.get(target, [])) if d >= onset), None)
+            out.append(Reach(onset, target, reachable, deadline))
+        return out
+
+    def Metrics(self, run_end: float) -> ResponseMetrics:
+        free = FreeIntervals(self.times, self.modes, self.holding, run_end)
+        return ResponseDelays(self.Reaches(), free, self.arrivals, self.picks, run_end, rule=self.rule,
+                              window_s=self.window_s)  # fmt: skip
