@@ -1,0 +1,312 @@
+"""The shared shelf: an operator who is not told the robot's target and hesitates or switches
+near the robot's gripper, the scenario that sets it up, and the run metrics of the conflicts."""
+
+import json
+import math
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+
+from hrc_planner.skeleton.picking import OperatorConfig, PickingOperator, default_picking_layout
+from hrc_planner.study.conflicts import ConflictCounter, OperatorHeadingFor, RetreatCounter
+from hrc_planner.study.delays import ResponseTimeline
+
+DT = 1.0 / 60.0
+FAR = np.array([5.0, 5.0, 5.0])  # a gripper nowhere near the shelf
+
+
+@pytest.fixture(scope="module")
+def layout():
+    return default_picking_layout(seed=0)
+
+
+def _Reaching(cfg, layout):
+    """An operator well into its first reach (the gripper far), and the time."""
+    op = PickingOperator(cfg, *layout)
+    available = np.ones(len(layout[0]), dtype=bool)
+    t = 0.0
+    while op.phase != "reach":
+        op.update(t, available, FAR)
+        t += DT
+    return op, available, t
+
+
+def _Run(op, available, t, gripper, seconds):
+    events = []
+    for _ in range(int(round(seconds / DT))):
+        events += op.update(t, available, gripper)
+        t += DT
+    return events, t
+
+
+def test_hesitates_in_a_constructed_conflict_then_resumes_the_same_mushroom(layout):
+    cfg = OperatorConfig(seed=3, hesitation_distance=0.15, switch_probability=0.0, hesitation_max_s=5.0)
+    op, available, t = _Reaching(cfg, layout)
+    target = op.current_target
+    gripper = layout[0][target] + [0.0, -0.05, 0.0]  # the robot's gripper 5 cm from its grip point
+    events, t = _Run(op, available, t, gripper, 1.5)
+    kinds = [(e.kind, e.mushroom_id) for e in events]
+    assert ("hesitate", target) in kinds and op.hesitating == target and op.phase == "hesitate"
+    stop = next(e.time for e in events if e.kind == "hesitate")
+    # It reacted after a reaction time within the drawn bounds, and stands still while it waits.
+    assert 0.1 <= stop - (t - 1.5) <= 1.5
+    held = op.pose(t)[op.joint_names.index("r_hand")]
+    np.testing.assert_allclose(op.pose(t - 0.3)[op.joint_names.index("r_hand")], held, atol=1e-6)
+    assert np.linalg.norm(held - layout[0][target]) > 0.02  # stopped short of the grip
+    waited = op.hesitation_s
+    assert waited == pytest.approx(t - DT - stop, abs=1e-9) and waited > 0.3
+    # The gripper leaves: one reaction time later it reaches for the same mushroom again.
+    events, t = _Run(op, available, t, FAR, 2.0)
+    kinds = [(e.kind, e.mushroom_id) for e in events]
+    assert ("resume", target) in kinds and ("reach_start", target) in kinds
+    assert op.hesitating is None and op.current_target == target and op.switches == 0
+    assert op.hesitation_s > waited  # the reaction to its leaving is waited too
+    resume = next(e.time for e in events if e.kind == "resume")
+    assert op.hesitation_s == pytest.approx(resume - stop)
+
+
+def test_a_switch_leaves_the_blocked_mushroom_at_once(layout):
+    cfg = OperatorConfig(seed=3, hesitation_distance=0.15, switch_probability=1.0)
+    op, available, t = _Reaching(cfg, layout)
+    target = op.current_target
+    events, t = _Run(op, available, t, layout[0][target], 1.5)
+    assert [e.kind for e in events if e.mushroom_id == target] == ["switch"]
+    assert op.switches == 1 and op.hesitation_s == 0.0
+    assert op.current_target is not None and op.current_target != target
+
+
+def test_a_long_wait_ends_in_a_switch(layout):
+    cfg = OperatorConfig(seed=3, hesitation_distance=0.15, switch_probability=0.0, hesitation_max_s=1.0)
+    op, available, t = _Reaching(cfg, layout)
+    target = op.current_target
+    events, t = _Run(op, available, t, layout[0][target], 3.0)
+    kinds = [e.kind for e in events if e.mushroom_id == target]
+    assert kinds == ["hesitate", "switch"]
+    stop, switch = (e.time for e in events if e.mushroom_id == target)
+    assert switch - stop == pytest.approx(1.0, abs=DT + 1e-9)
+    assert op.hesitation_s == pytest.approx(switch - stop) and op.current_target != target
+
+
+def test_reactions_are_seeded_and_deterministic(layout):
+    def events(seed):
+        cfg = OperatorConfig(seed=seed, hesitation_distance=0.15, switch_probability=0.5)
+        op, available, t = _Reaching(cfg, layout)
+        gripper = layout[0][op.current_target]
+        out, _ = _Run(op, available, t, gripper, 4.0)
+        return [(round(e.time, 9), e.kind, e.mushroom_id) for e in out], op.hesitation_s
+
+    assert events(3) == events(3)
+    firsts = {tuple(e for e in events(s)[0] if e[1] in ("hesitate", "switch"))[:1] for s in range(6)}
+    assert len({f[0][1] for f in firsts if f}) == 2  # both reactions occur across seeds
+    times = {f[0][0] for f in firsts if f}
+    assert len(times) > 1  # and the reaction times differ
+
+
+def test_without_hesitation_distance_the_gripper_changes_nothing(layout):
+    cfg = OperatorConfig(seed=3)
+    a, b = PickingOperator(cfg, *layout), PickingOperator(cfg, *layout)
+    available = np.ones(len(layout[0]), dtype=bool)
+    ea, eb = [], []
+    for k in range(int(6.0 / DT)):
+        ea += a.update(k * DT, available)
+        eb += b.update(k * DT, available, layout[0][3])
+    assert ea == eb and b.hesitation_s == 0.0 and b.switches == 0
+
+
+def test_does_not_choose_the_mushroom_at_the_gripper(layout):
+    cfg = OperatorConfig(seed=3, hesitation_distance=0.15)
+    free = PickingOperator(cfg, *layout)
+    available = np.ones(len(layout[0]), dtype=bool)
+    free.update(0.0, available, FAR)
+    first = free.current_target
+    blocked = PickingOperator(cfg, *layout)
+    blocked.update(0.0, available, layout[0][first])
+    assert blocked.current_target is not None and blocked.current_target != first
+    with pytest.raises(ValueError, match="gripper must be a \\[3\\] position"):
+        blocked.update(0.1, available, [1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("hesitation_distance", -0.1), ("reaction_time_s", 0.0), ("reaction_time_sigma", 2.0),
+     ("switch_probability", 1.5), ("hesitation_max_s", 0.0)],
+)  # fmt: skip
+def test_operator_config_rejects_bad_reaction_values(field, value):
+    with pytest.raises(ValueError, match=f"OperatorConfig.{field}"):
+        OperatorConfig(**{field: value})
+
+
+# ---------------------------------------------------------------------------------------------
+# The Drake side: the operator source sees the gripper, the shelf state hides or shows the
+# robot's target.
+
+
+def test_operator_source_hesitates_at_a_fixed_gripper(layout):
+    from pydrake.systems.analysis import Simulator
+
+    from hrc_planner.sim.operator import OperatorSource
+
+    cfg = OperatorConfig(seed=3, hesitation_distance=0.15, switch_probability=0.0, hesitation_max_s=5.0)
+    op, _, t0 = _Reaching(cfg, layout)
+    source = OperatorSource(op)
+    context = source.CreateDefaultContext()
+    context.SetTime(t0)
+    source.GetInputPort("gripper_position").FixValue(context, layout[0][op.current_target])
+    simulator = Simulator(source, context)
+    simulator.Initialize()
+    simulator.AdvanceTo(t0 + 1.5)
+    status = source.GetOutputPort("operator_status").Eval(context)
+    assert status.hesitating == op.current_target and status.phase == "hesitate"
+    assert status.hesitation_s > 0.3 and any(e.kind == "hesitate" for e in status.events)
+    # Unconnected, the operator sees no robot.
+    context = source.CreateDefaultContext()
+    context.SetTime(t0)
+    simulator = Simulator(source, context)
+    simulator.Initialize()
+    simulator.AdvanceTo(t0 + 1.5)
+    assert source.GetOutputPort("operator_status").Eval(context).hesitation_s == 0.0
+
+
+@pytest.mark.parametrize("sees", [True, False])
+def test_sees_robot_target_decides_whether_the_operator_may_pick_it(layout, sees):
+    from hrc_planner.sim.station import ShelfState
+
+    n = len(layout[0])
+    shelf = ShelfState(n, sees_reserved=sees)
+    context = shelf.CreateDefaultContext()
+    op = PickingOperator(OperatorConfig(seed=3), *layout)
+    op.update(0.0, np.ones(n, dtype=bool))
+    robot_target = op.current_target  # the robot goes for the operator's mushroom
+    reserved = np.zeros(n, dtype=bool)
+    reserved[robot_target] = True
+    shelf.SetStatus(context, np.zeros(n, dtype=int), reserved)
+    available = shelf.GetOutputPort("mushroom_available").Eval(context)
+    assert available[robot_target] == (not sees) and available.sum() == n - sees
+    op.update(0.5, available)
+    assert (op.current_target == robot_target) == (not sees)
+
+
+# ---------------------------------------------------------------------------------------------
+# The scenario.
+
+
+def test_shared_shelf_loads_and_opens_the_whole_shelf():
+    from hrc_planner.sim.scenario import LoadScenario
+    from hrc_planner.sim.workcell import SampleMushrooms
+
+    sc = LoadScenario(scenario_name="shared_shelf")
+    default = LoadScenario(scenario_name="default")
+    op = sc.operator
+    assert op.sees_robot_target is False and default.operator.sees_robot_target is True
+    assert op.hesitation_distance > 0 and default.operator.hesitation_distance == 0.0
+    assert sc.robot.zone_x_min is None and sc.robot.base_xyz == default.robot.base_xyz
+    # The same walking range (the layout's arm gap), but no mushroom is left to the robot.
+    assert op.x_range == default.operator.x_range and op.x_range[1] <= 0.15
+    caps = [spec.p_WCap[0] for spec in SampleMushrooms(sc.shelf, sc.mushrooms)]
+    assert max(caps) <= op.zone_x_max and max(caps) > default.operator.zone_x_max
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("{operator: {sees_robot_target: 1}}", "operator.sees_robot_target: expected true/false"),
+        ("{operator: {sees_robot_target: maybe}}", "operator.sees_robot_target: expected true/false"),
+        ("{operator: {hesitation_distance: -0.1}}", "operator.hesitation_distance: in \\[0, 1\\] m"),
+        ("{operator: {hesitation_distance: .nan}}", "operator.hesitation_distance: expected a finite number"),
+        ("{operator: {reaction_time_s: 0.01}}", "operator.reaction_time_s: in \\[0.1, 1.5\\] s"),
+        ("{operator: {reaction_time_sigma: 3.0}}", "operator.reaction_time_sigma: in \\[0, 1\\]"),
+        ("{operator: {switch_probability: 1.2}}", "operator.switch_probability: in \\[0, 1\\]"),
+        ("{operator: {hesitation_max_s: 0.0}}", "operator.hesitation_max_s: must be > 0"),
+        ("{operator: {hesitation_max_s: soon}}", "operator.hesitation_max_s: expected a finite number"),
+    ],
+)
+def test_bad_reaction_values_name_the_key(text, key):
+    from hrc_planner.sim.scenario import LoadScenario, ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"shared_shelf\].*" + key):
+        LoadScenario(scenario_name="shared_shelf", scenario_text=text)
+
+
+# ---------------------------------------------------------------------------------------------
+# The counters, on constructed timelines.
+
+
+def test_conflict_episodes_by_hand():
+    c = ConflictCounter(debounce_s=0.5)
+    timeline = [  # (t, robot target, operator target)
+        (0.0, None, 2), (0.1, 2, 2), (0.2, 2, 2),  # episode 1 over mushroom 2
+        (0.3, 2, None), (0.5, 2, 2),  # resumed within 0.5 s: the same episode
+        (0.6, 3, 2), (1.5, 2, 2),  # resumed 0.9 s later: episode 2
+        (1.6, 4, 4),  # another mushroom straight away: episode 3
+        (1.7, None, 4), (1.8, 5, 6),
+    ]
+    for t, r, o in timeline:
+        c.Step(t, r, o)
+    assert c.conflicts == 3
+    assert OperatorHeadingFor("reach", 3) == 3 and OperatorHeadingFor("hesitate", 3) == 3
+    assert OperatorHeadingFor("carry", 3) is None and OperatorHeadingFor("walk", None) is None
+
+
+def test_retreats_by_hand():
+    r = RetreatCounter()
+    for mode, target in [
+        ("IDLE", None), ("APPROACH", 1), ("RETREAT", None),  # gave 1 up: 1
+        ("APPROACH", 2), ("HOLD", 2), ("HOLD", None), ("RETREAT", None),  # gave 2 up while braking: 2
+        ("APPROACH", 3), ("DESCEND", 3), ("GRIP", 3), ("DETACH", 3), ("CARRY", 3), ("LOWER", 3),
+        ("RELEASE", 3), ("IDLE", None),  # picked: none
+        ("APPROACH", 4), ("DESCEND", 4), ("GRIP", 4), ("RELEASE", 4), ("RETREAT", None),  # co-pick done
+        ("APPROACH", 5), ("EVADE", 5), ("APPROACH", 6),  # 5 given up for 6: 3
+    ]:
+        r.Step(mode, target)
+    assert r.retreats == 3
+
+
+def test_response_timeline_gives_the_response_measures():
+    tl = ResponseTimeline("independent")
+    modes = ["IDLE"] * 10 + ["APPROACH"] * 10 + ["DESCEND"] * 5 + ["CARRY"] * 10 + ["IDLE"] * 15
+    for k, m in enumerate(modes):
+        tl.Sample(0.1 * k, m, m == "CARRY")
+    tl.Reach(0.5, 7, True)  # free: answered by the arrival at 2.0 at mushroom 1
+    tl.Reach(2.6, 8, True)  # busy
+    tl.Reach(4.0, 9, False)  # free, nothing the robot could do
+    tl.Arrival(2.0, 1)
+    tl.Pick(3.5, 1)
+    m = tl.Metrics(5.0)
+    assert m.interaction_delay_s == pytest.approx(1.5) and m.interaction_delays == 1 and m.response_rate == 1.0
+    assert m.single_cycle_s == pytest.approx(3.0) and (m.busy, m.unreachable) == (1, 1)
+    with pytest.raises(ValueError, match="planner_mode"):
+        ResponseTimeline("solo")
+    co = ResponseTimeline("co_picking")
+    co.Sample(0.0, "IDLE", False)
+    co.Reach(1.0, 4, True)
+    co.Detach(0.5, 4)
+    co.Detach(2.5, 4)
+    assert co.Reaches()[0].deadline == 2.5 and co.rule == "same"
+    assert co.Metrics(3.0).censored == 1  # no arrival by the operator's detach
+
+
+# ---------------------------------------------------------------------------------------------
+# A short closed loop of the shared shelf.
+
+
+def test_shared_shelf_closed_loop_metrics_exist_and_agree():
+    from hrc_planner.sim.run import Simulate
+    from hrc_planner.sim.scenario import LoadScenario
+
+    sc = LoadScenario(scenario_name="shared_shelf")
+    m = Simulate(sc, duration=6.0, progress=False)
+    d = asdict(m)
+    json.dumps(d, allow_nan=False)
+    for key in ("conflicts", "robot_retreats", "operator_switches", "interaction_delays", "single_cycles"):
+        assert isinstance(d[key], int) and d[key] >= 0, key
+    assert 0.0 <= m.operator_hesitation_s <= m.duration_s
+    assert m.single_cycles <= m.interaction_delays
+    if m.interaction_delays:
+        assert 0.0 <= m.interaction_delay_s <= 10.0 and 0.0 <= m.response_rate <= 1.0
+    else:
+        assert m.interaction_delay_s is None and m.response_rate is None
+    reaches = m.interaction_delays + m.reaches_busy + m.reaches_unreachable + m.reaches_unresolved
+    assert reaches >= 1  # the operator reached at least once in 6 s
+    assert m.robot_operator_contacts == 0 and m.min_separation_m is not None
+    assert math.isfinite(m.min_separation_m) and m.min_separation_m > 0.0
