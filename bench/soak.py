@@ -306,13 +306,16 @@ def RunSoak(
     backend: str = "pool",
     workers: int = 1,
     retry_failed: bool = False,
+    max_rss_mib: Optional[float] = None,
     log=None,
 ) -> int:
     """Runs the specs not yet recorded in `out` on `backend` ("pool", "ray" or "sequential")
-    and returns how many ran."""
-    from hrc_planner.tuning.executors import make_executor
-
+    and returns how many ran. Runs are handed to the workers `workers` at a time; when a worker's
+    RSS after a run exceeds `max_rss_mib`, the workers are replaced by fresh ones (a guard for
+    the machine, not a fix: the records keep the growth)."""
     import fcntl
+
+    from hrc_planner.tuning.executors import make_executor
 
     store = SoakStore(out)
     store.out.mkdir(parents=True, exist_ok=True)
@@ -333,18 +336,30 @@ def RunSoak(
     executor = {"pool": "process", "ray": "ray", "sequential": "sequential"}[backend]
     done, total = 0, len(todo)
     while todo:
-        tasks = [(None, {**dataclasses.asdict(s), "running": str(store.running_dir)}, s.seed) for s in todo]
         try:
             # Long-lived workers: their memory over many runs is one of the checks.
             with make_executor(executor, workers=workers, worker=_Worker, fresh_process=False) as ex:
-                for _, (record, _seconds) in ex.run(tasks):
-                    record.update(backend=backend, part=part)
-                    store.Write(record)
-                    done += 1
-                    if log is not None:
+                for i in range(0, len(todo), workers):
+                    chunk = todo[i : i + workers]
+                    tasks = [
+                        (None, {**dataclasses.asdict(s), "running": str(store.running_dir)}, s.seed) for s in chunk
+                    ]
+                    rss_mib = 0.0
+                    for _, (record, _seconds) in ex.run(tasks):
+                        record.update(backend=backend, part=part)
+                        store.Write(record)
+                        done += 1
                         w = record["worker"]
-                        log(f"[{done}/{total}] {record['run_id']} {'ok' if record['ok'] else 'FAILED'} "
-                            f"{record['wall_s']:.1f} s, worker run {w['run']}, rss {w['rss_bytes'] / 2**20:.0f} MiB")  # fmt: skip
+                        rss_mib = max(rss_mib, w["rss_bytes"] / 2**20)
+                        if log is not None:
+                            log(f"[{done}/{total}] {record['run_id']} {'ok' if record['ok'] else 'FAILED'} "
+                                f"{record['wall_s']:.1f} s, worker run {w['run']}, rss {w['rss_bytes'] / 2**20:.0f} MiB")  # fmt: skip
+                    if max_rss_mib is not None and rss_mib > max_rss_mib:
+                        if log is not None:
+                            log(
+                                f"a worker's RSS is {rss_mib:.0f} MiB (over --max-rss-mib {max_rss_mib:g}): fresh workers"
+                            )
+                        break
         except Exception as e:  # a worker died (BrokenProcessPool, Ray's worker errors)
             dead = _RecordDead(store, backend, part, f"{type(e).__name__}: {e}")
             if not dead:
@@ -357,17 +372,24 @@ def RunSoak(
     return done
 
 
-def _RssGrowth(records: Sequence[dict]) -> tuple[Optional[float], str]:
-    """The RSS growth of the longest-lived worker: between its runs 100 and 1,000, or with
-    fewer runs between its 10 % and 100 % points."""
+def _LongestWorker(records: Sequence[dict]) -> tuple[Optional[str], dict[int, int]]:
+    """(id, {its run count: RSS bytes after that run}) of the worker that ran the most runs."""
     by_worker: dict[str, dict[int, int]] = {}
     for r in records:
         w = r.get("worker") or {}
         if w.get("rss_bytes"):
             by_worker.setdefault(w["id"], {})[int(w["run"])] = int(w["rss_bytes"])
     if not by_worker:
+        return None, {}
+    return max(by_worker.items(), key=lambda kv: (max(kv[1]), kv[0]))
+
+
+def _RssGrowth(records: Sequence[dict]) -> tuple[Optional[float], str]:
+    """The RSS growth of the longest-lived worker: between its runs 100 and 1,000, or with
+    fewer runs between its 10 % and 100 % points."""
+    wid, rss = _LongestWorker(records)
+    if not rss:
         return None, "no worker recorded its RSS"
-    wid, rss = max(by_worker.items(), key=lambda kv: (max(kv[1]), kv[0]))
     n = max(rss)
     if n >= 1000:
         a, b = 100, 1000
@@ -390,6 +412,10 @@ def Summarise(store: SoakStore, specs: Sequence[SoakSpec]) -> dict:
     contacts = {r["run_id"]: int(r["metrics"]["robot_operator_contacts"] or 0)
                 for r in recs if r["ok"] and (r["metrics"].get("robot_operator_contacts") or 0) > 0}  # fmt: skip
     growth, basis = _RssGrowth(recs)
+    _, rss = _LongestWorker(recs)
+    # The longest-lived worker's RSS after its first run and at each tenth of its runs [MiB].
+    n = max(rss, default=1)
+    rss_points = {k: round(v / 2**20) for k, v in sorted(rss.items()) if k == 1 or k * 10 // n != (k - 1) * 10 // n}
     parts = store.Parts()
     wall = 0.0
     for p in parts:
@@ -427,6 +453,7 @@ def Summarise(store: SoakStore, specs: Sequence[SoakSpec]) -> dict:
         "wall_s": round(wall, 1),
         "planned": len(specs),
         "rss_growth_basis": basis,
+        "rss_mib_by_run": rss_points,
         "runs_per_min": round(60.0 * len(recs) / wall, 2) if wall > 0 else None,
         "by_kind": by_kind,
         "by_backend": {b: counts(lambda r, b=b: r.get("backend", "?") == b) for b in backends},
@@ -436,6 +463,7 @@ def Summarise(store: SoakStore, specs: Sequence[SoakSpec]) -> dict:
         "incomplete": incomplete,
         "contact_runs": contacts,
         "parts": len(parts),
+        "workers": len({(r.get("worker") or {}).get("id") for r in recs}),
     }
 
 
@@ -452,6 +480,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
     parser.add_argument("--ray-kinematic", type=int, default=40, help="kinematic scenes of the smaller grid on Ray")
     parser.add_argument("--retry-failed", action="store_true", help="run the recorded failures again")
     parser.add_argument("--summary-only", action="store_true", help="print the summary so far; run nothing")
+    parser.add_argument("--max-rss-mib", type=float, default=6000.0,
+                        help="replace the workers when one's RSS exceeds this after a run (0: never)")  # fmt: skip
     args = parser.parse_args(argv)
     for flag in ("physics", "kinematic", "ray_physics", "ray_kinematic"):
         if getattr(args, flag) < 0:
@@ -472,7 +502,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
     store.out.mkdir(parents=True, exist_ok=True)
     for grid, backend in ((main_grid, args.backend), (ray_grid, "ray")):
         if grid and not args.summary_only:
-            RunSoak(grid, store.out, backend=backend, workers=args.workers, retry_failed=args.retry_failed, log=log)
+            RunSoak(grid, store.out, backend=backend, workers=args.workers, retry_failed=args.retry_failed,
+                    max_rss_mib=args.max_rss_mib or None, log=log)  # fmt: skip
     summary = Summarise(store, main_grid + ray_grid)
     from hrc_planner.errors import JsonText, WriteJsonAtomic
 

@@ -104,3 +104,14 @@ def test_a_folder_takes_one_soak_at_a_time(soak, tmp_path):
         with pytest.raises(SystemExit, match="another soak is running"):
             soak.RunSoak(soak.MakeSpecs(0, 1), tmp_path)
     assert not (tmp_path / "runs").exists()
+
+
+def test_workers_over_the_rss_limit_are_replaced(soak, tmp_path):
+    # Runs of an unknown kind fail at once, in the worker, without loading the simulation.
+    specs = [soak.SoakSpec("no_such_kind", k, k) for k in range(3)]
+    assert soak.RunSoak(specs, tmp_path, backend="pool", workers=1, max_rss_mib=1.0) == 3
+    records = [json.loads((tmp_path / "runs" / f"{s.run_id}.json").read_text()) for s in specs]
+    assert all(not r["ok"] and "unknown run kind 'no_such_kind'" in r["traceback"] for r in records)
+    assert len({r["worker"]["id"] for r in records}) == 3 and {r["worker"]["run"] for r in records} == {1}
+    summary = soak.Summarise(soak.SoakStore(tmp_path), specs)
+    assert summary["crashes"] == 3 and summary["workers"] == 3
