@@ -310,3 +310,44 @@ def test_shared_shelf_closed_loop_metrics_exist_and_agree():
     assert reaches >= 1  # the operator reached at least once in 6 s
     assert m.robot_operator_contacts == 0 and m.min_separation_m is not None
     assert math.isfinite(m.min_separation_m) and m.min_separation_m > 0.0
+
+
+def test_the_shared_shelf_operator_keeps_the_arm_gap_from_the_robot_fixed_links():
+    """As tests/test_sim_layout.py for the default: picking the whole shelf, the operator's
+    body and arms keep ISO 13854's 120 mm arm gap from the robot's pedestal and shoulder."""
+    from hrc_planner.planning.robot_model import SphereCapsuleDistances
+    from hrc_planner.sim.scenario import LoadScenario
+    from hrc_planner.sim.station import MakeHrcStation
+
+    sc = LoadScenario(scenario_name="shared_shelf")
+    st = MakeHrcStation(sc)
+    model = st.planner.core.model
+    fixed = [i for i, n in enumerate(model.spheres.body_names) if n in ("panda_link0", "panda_link1")]
+    model.kinematics.SetArmPositions(model.plant_context, np.asarray(sc.robot.q_home, dtype=float))
+    p_WS, r_S = model.kinematics.Calc(model.plant_context)[0][fixed], model.spheres.radius[fixed]
+    operator = st.operator
+    available = np.ones(len(st.workcell.mushrooms), dtype=bool)
+    worst, picked_right = np.inf, 0
+    zoned = LoadScenario(scenario_name="default").operator.zone_x_max  # the default leaves x > this to the robot
+    for t in np.arange(0.0, 60.0, 0.04):
+        for e in operator.update(t, available):
+            if e.kind == "grip":
+                available[e.mushroom_id] = False
+                picked_right += st.workcell.mushrooms[e.mushroom_id].p_WCap[0] > zoned
+        a, b, r = st.body_model.segments(operator.pose(t))
+        worst = min(worst, float(SphereCapsuleDistances(p_WS, r_S, a, b, r)[0].min()))
+    assert worst >= 0.12, worst
+    assert picked_right >= 1  # it also picked what the zoned default leaves to the robot
+
+
+def test_sweep_summary_reports_the_runs_conflict_measures():
+    from hrc_planner.sim.run import RunMetrics
+    from hrc_planner.study.sweep import Summarise
+
+    records = [
+        {"run_id": f"reactive-s{s}", "spec": {"policy": "reactive", "seed": s, "duration": 6.0},
+         "metrics": asdict(RunMetrics(conflicts=c, robot_retreats=r, operator_hesitation_s=h))}
+        for s, (c, r, h) in enumerate([(2, 1, 0.5), (4, 0, 1.5)])
+    ]  # fmt: skip
+    summary = Summarise(records)["policies"]["reactive"]
+    assert (summary["conflicts"], summary["robot_retreats"], summary["operator_hesitation_s"]) == (3.0, 0.5, 1.0)
