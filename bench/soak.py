@@ -384,6 +384,25 @@ def _LongestWorker(records: Sequence[dict]) -> tuple[Optional[str], dict[int, in
     return max(by_worker.items(), key=lambda kv: (max(kv[1]), kv[0]))
 
 
+def _RssStepByKind(records: Sequence[dict]) -> dict[str, Optional[float]]:
+    """Per run kind, the mean RSS change over one run of that kind [MiB] (every worker; a
+    worker's first run of each kind, its warm-up, left out): where the growth comes from."""
+    by_worker: dict[str, dict[int, tuple[str, int]]] = {}
+    for r in records:
+        w = r.get("worker") or {}
+        if w.get("rss_bytes"):
+            by_worker.setdefault(w["id"], {})[int(w["run"])] = (r["spec"]["kind"], int(w["rss_bytes"]))
+    steps: dict[str, list[float]] = {}
+    for runs in by_worker.values():
+        seen = set()
+        for k in sorted(runs):
+            kind, rss = runs[k]
+            if kind in seen and k - 1 in runs:
+                steps.setdefault(kind, []).append((rss - runs[k - 1][1]) / 2**20)
+            seen.add(kind)
+    return {kind: round(sum(v) / len(v), 2) if v else None for kind, v in sorted(steps.items())}
+
+
 def _RssGrowth(records: Sequence[dict]) -> tuple[Optional[float], str]:
     """The RSS growth of the longest-lived worker: between its runs 100 and 1,000, or with
     fewer runs between its 10 % and 100 % points."""
@@ -454,6 +473,7 @@ def Summarise(store: SoakStore, specs: Sequence[SoakSpec]) -> dict:
         "planned": len(specs),
         "rss_growth_basis": basis,
         "rss_mib_by_run": rss_points,
+        "rss_step_mib_by_kind": _RssStepByKind(recs),
         "runs_per_min": round(60.0 * len(recs) / wall, 2) if wall > 0 else None,
         "by_kind": by_kind,
         "by_backend": {b: counts(lambda r, b=b: r.get("backend", "?") == b) for b in backends},

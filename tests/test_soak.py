@@ -90,6 +90,11 @@ def test_summary_checks_on_synthetic_records(soak):
     growth, basis = soak._RssGrowth([_Record(soak, "physics", k, 100 + k) for k in range(1, 51)])
     assert growth == pytest.approx((150 - 105) / 105) and "10 %" in basis
 
+    # Where it grows: per kind, the mean step over a run, a worker's first run of each kind left out.
+    steps = [("physics", 300), ("physics", 420), ("kinematic", 430), ("kinematic", 430), ("physics", 530)]
+    mixed = [_Record(soak, kind, k, mib * 2**20) for k, (kind, mib) in enumerate(steps, 1)]
+    assert soak._RssStepByKind(mixed) == {"physics": 110.0, "kinematic": 0.0}
+
     assert soak._Missing(_Record(soak, "physics", 1, 1)) == []
     assert soak._Missing(_Record(soak, "physics", 1, 1, min_separation_m=float("nan"))) == ["min_separation_m"]
     assert soak._Missing(_Record(soak, "physics", 1, 1, complete=False)) == ["complete"]
