@@ -21,8 +21,10 @@ metrics, the worker that ran it (id, pid, its run count and RSS after the run) a
 that failed, `"ok": false` and the traceback. Run the same command again and only the missing
 runs run (`--retry-failed` runs the failed ones again); a run id whose stored spec differs is
 refused, and so is a second soak in a folder one is running in (`--summary-only` prints the
-summary of the runs recorded so far and runs nothing). A worker that dies mid-run (a segfault) leaves its run's spec in `<out>/running/`; the
-run is recorded as failed and a fresh pool takes the rest.
+summary of the runs recorded so far and runs nothing). A worker that dies mid-run (a segfault)
+leaves its run's spec in `<out>/running/`; the run is recorded as failed and fresh workers take
+the rest. A worker whose RSS after a run exceeds `--max-rss-mib` (6000) is replaced too, to
+spare the machine; its records keep the growth.
 
 The checks per run: crash (an exception, or the worker died), robot-operator contacts (the
 physics run's `robot_operator_contacts`; a kinematic scene counts 1 when its true separation
@@ -31,8 +33,9 @@ summary, printed as the last stdout line and written to `<out>/summary.json`, is
 object: `runs`, `crashes`, `robot_operator_contacts`, `incomplete_metrics`, `rss_growth` (the
 longest-lived worker's RSS growth between its runs 100 and 1,000, relative; with fewer runs
 between its 10 % and 100 % points, as `rss_growth_basis` says) and `wall_s` (the parts' wall
-time, summed), plus counts per kind and backend and the names of the failed, incomplete and
-contact runs.
+time, summed), plus counts per kind and backend, the worker's RSS at each tenth of its runs,
+the mean RSS step of a run of each kind, and the names of the failed, incomplete and contact
+runs.
 
 Workers are long-lived (that is what the RSS check is for), so, unlike a sweep's runs, a run's
 collision-free paths depend on the runs before it in its worker (OMPL is seeded once per
