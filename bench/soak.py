@@ -24,7 +24,8 @@ refused, and so is a second soak in a folder one is running in (`--summary-only`
 summary of the runs recorded so far and runs nothing). A worker that dies mid-run (a segfault)
 leaves its run's spec in `<out>/running/`; the run is recorded as failed and fresh workers take
 the rest. A worker whose RSS after a run exceeds `--max-rss-mib` (6000) is replaced too, to
-spare the machine; its records keep the growth.
+spare the machine; its records keep the growth. A run still going after `--run-timeout-s`
+(1800) is stopped (SIGALRM in the worker) and recorded as failed.
 
 The checks per run: crash (an exception, or the worker died), robot-operator contacts (the
 physics run's `robot_operator_contacts`; a kinematic scene counts 1 when its true separation
@@ -188,18 +189,31 @@ def _RunKinematic(spec: SoakSpec, state) -> dict:
     }  # fmt: skip
 
 
+def _RunTimedOut(signum, frame):
+    raise TimeoutError("the run exceeded its --run-timeout-s")
+
+
 def _Worker(fn, params: dict, seed: int):
-    """Runs one soak run (`params`: a SoakSpec's fields and `running`, the folder for the
-    marker of the run in progress); never raises for the run's own errors: the record says."""
+    """Runs one soak run (`params`: a SoakSpec's fields, `running`, the folder for the marker
+    of the run in progress, and `timeout_s`, after which the run is stopped by SIGALRM, or None);
+    never raises for the run's own errors: the record says."""
+    import signal
+    import threading
+
     state = _WorkerState()
     params = dict(params)
     running = Path(params.pop("running"))
+    timeout_s = params.pop("timeout_s", None)
+    alarm = timeout_s is not None and threading.current_thread() is threading.main_thread()
     spec = SoakSpec(**params)
     marker = running / f"{state.id}.json"
     marker.write_text(json.dumps({"run_id": spec.run_id, "spec": dataclasses.asdict(spec)}))
     t0 = time.perf_counter()
     metrics, error = None, None
     try:
+        if alarm:
+            signal.signal(signal.SIGALRM, _RunTimedOut)
+            signal.alarm(max(1, math.ceil(timeout_s)))
         if spec.kind == "physics":
             metrics = _RunPhysics(spec)
         elif spec.kind == "kinematic":
@@ -208,6 +222,9 @@ def _Worker(fn, params: dict, seed: int):
             raise ValueError(f"unknown run kind {spec.kind!r}")
     except Exception:
         error = traceback.format_exc()
+    finally:
+        if alarm:
+            signal.alarm(0)
     wall = time.perf_counter() - t0
     gc.collect()
     state.runs += 1
@@ -310,12 +327,14 @@ def RunSoak(
     workers: int = 1,
     retry_failed: bool = False,
     max_rss_mib: Optional[float] = None,
+    run_timeout_s: Optional[float] = None,
     log=None,
 ) -> int:
     """Runs the specs not yet recorded in `out` on `backend` ("pool", "ray" or "sequential")
     and returns how many ran. Runs are handed to the workers `workers` at a time; when a worker's
     RSS after a run exceeds `max_rss_mib`, the workers are replaced by fresh ones (a guard for
-    the machine, not a fix: the records keep the growth)."""
+    the machine, not a fix: the records keep the growth). A run still running after
+    `run_timeout_s` is stopped and recorded as failed."""
     import fcntl
 
     from hrc_planner.tuning.executors import make_executor
@@ -344,9 +363,8 @@ def RunSoak(
             with make_executor(executor, workers=workers, worker=_Worker, fresh_process=False) as ex:
                 for i in range(0, len(todo), workers):
                     chunk = todo[i : i + workers]
-                    tasks = [
-                        (None, {**dataclasses.asdict(s), "running": str(store.running_dir)}, s.seed) for s in chunk
-                    ]
+                    extra = {"running": str(store.running_dir), "timeout_s": run_timeout_s}
+                    tasks = [(None, {**dataclasses.asdict(s), **extra}, s.seed) for s in chunk]
                     rss_mib = 0.0
                     for _, (record, _seconds) in ex.run(tasks):
                         record.update(backend=backend, part=part)
@@ -505,6 +523,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
     parser.add_argument("--summary-only", action="store_true", help="print the summary so far; run nothing")
     parser.add_argument("--max-rss-mib", type=float, default=6000.0,
                         help="replace the workers when one's RSS exceeds this after a run (0: never)")  # fmt: skip
+    parser.add_argument("--run-timeout-s", type=float, default=1800.0,
+                        help="stop a run (recorded as failed) after this many wall seconds (0: never)")  # fmt: skip
     args = parser.parse_args(argv)
     for flag in ("physics", "kinematic", "ray_physics", "ray_kinematic"):
         if getattr(args, flag) < 0:
@@ -526,7 +546,7 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
     for grid, backend in ((main_grid, args.backend), (ray_grid, "ray")):
         if grid and not args.summary_only:
             RunSoak(grid, store.out, backend=backend, workers=args.workers, retry_failed=args.retry_failed,
-                    max_rss_mib=args.max_rss_mib or None, log=log)  # fmt: skip
+                    max_rss_mib=args.max_rss_mib or None, run_timeout_s=args.run_timeout_s or None, log=log)  # fmt: skip
     summary = Summarise(store, main_grid + ray_grid)
     from hrc_planner.errors import JsonText, WriteJsonAtomic
 

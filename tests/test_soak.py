@@ -120,3 +120,12 @@ def test_workers_over_the_rss_limit_are_replaced(soak, tmp_path):
     assert len({r["worker"]["id"] for r in records}) == 3 and {r["worker"]["run"] for r in records} == {1}
     summary = soak.Summarise(soak.SoakStore(tmp_path), specs)
     assert summary["crashes"] == 3 and summary["workers"] == 3
+
+
+def test_a_run_past_its_timeout_is_stopped_and_recorded(soak, tmp_path):
+    # Building the kinematic bench alone takes seconds.
+    spec = soak.SoakSpec("kinematic", 0, 0)
+    assert soak.RunSoak([spec], tmp_path, backend="pool", workers=1, run_timeout_s=0.5) == 1
+    record = json.loads((tmp_path / "runs" / f"{spec.run_id}.json").read_text())
+    assert record["ok"] is False and "TimeoutError: the run exceeded" in record["traceback"]
+    assert record["wall_s"] < 30.0
