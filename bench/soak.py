@@ -3,9 +3,9 @@ metrics and memory growth.
 
     OMP_NUM_THREADS=1 .venv/bin/python bench/soak.py --out runs/soak
 
-reproduces the whole soak (the defaults: 200 closed-loop physics runs of 10 s and 800 scenes of
-`bench/planner.py`'s kinematic loop on a process pool of `--workers 1`, then a smaller grid of
-10 physics runs and 40 scenes on a local Ray instance); `--physics N --kinematic N --workers W
+reproduces the whole soak (the defaults: a smaller grid of 10 physics runs and 40 scenes on a
+local Ray instance, then 200 closed-loop physics runs of 10 s and 800 scenes of
+`bench/planner.py`'s kinematic loop on a process pool of `--workers 1`); `--physics N --kinematic N --workers W
 --backend pool|ray --duration S --seed-start S --ray-physics N --ray-kinematic N` change it.
 
 Physics run i simulates scenario x policy number i of `PHYSICS_GRID` (cycled: `default` with
@@ -543,7 +543,7 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
     ray_grid = MakeSpecs(args.ray_physics, args.ray_kinematic, grid="ray", **kw)
     store = SoakStore(args.out)
     store.out.mkdir(parents=True, exist_ok=True)
-    for grid, backend in ((main_grid, args.backend), (ray_grid, "ray")):
+    for grid, backend in ((ray_grid, "ray"), (main_grid, args.backend)):  # the smaller grid first
         if grid and not args.summary_only:
             RunSoak(grid, store.out, backend=backend, workers=args.workers, retry_failed=args.retry_failed,
                     max_rss_mib=args.max_rss_mib or None, run_timeout_s=args.run_timeout_s or None, log=log)  # fmt: skip
