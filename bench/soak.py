@@ -272,10 +272,29 @@ class SoakStore:
         return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
     def StartPart(self, note: dict) -> int:
+        """Appends the part's line to parts.jsonl: its start, `note`, and the checkout's commit
+        and changed files (the workers import the working tree)."""
         part = len(self.Parts())
         with (self.out / "parts.jsonl").open("a") as f:
-            f.write(json.dumps({"part": part, "started_at": time.time(), **note}) + "\n")
+            f.write(json.dumps({"part": part, "started_at": time.time(), **note, **_Checkout()}) + "\n")
         return part
+
+
+def _Checkout() -> dict:
+    """The checkout's commit and the files changed in its working tree (empty where git fails)."""
+    import subprocess
+
+    from hrc_planner.paths import REPO_DIR
+
+    def git(*args):
+        out = subprocess.run(["git", *args], cwd=REPO_DIR, capture_output=True, text=True, timeout=30)
+        return out.stdout if out.returncode == 0 else ""
+
+    try:
+        changed = [line[3:] for line in git("status", "--porcelain", "--untracked-files=no").splitlines()]
+        return {"commit": git("rev-parse", "HEAD").strip(), "changed_files": changed}
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": "", "changed_files": []}
 
 
 def _Missing(record: dict) -> list[str]:
