@@ -124,12 +124,16 @@ handover:
     <<: *planner
     mode: handover
 
-# Both work the whole shelf, and the operator is told nothing of the robot's target: it picks
-# by its own preference (nearest, seeded) wherever it can reach (its walking range is the
-# default's, x <= 0.15), and behaves as a person beside a robot: the robot's gripper within
-# 0.15 m of the mushroom it is heading for makes it hesitate, or switch to another one, after a
-# reaction time (hrc_planner.skeleton.picking.PickingOperator, "Near the robot"). Where the
-# robot does not foresee the operator, a conflict costs both of them time.
+# Both work the whole shelf, and the operator is told nothing of the robot's target. The robot
+# picks wherever it reaches (x >= about 0), the operator wherever it reaches from its walking
+# range (the default's, x <= 0.15) while keeping ISO 13854's 120 mm arm gap from the robot's
+# fixed links: caps at x <= 0.6 (leaning out to x = 0.7 its torso comes within 9-11 cm of the
+# robot's shoulder; tests/test_sim_shared_shelf.py). It picks by its own preference: the
+# nearest, varied by a seeded draw of 0.3 m of walking cost (so it also goes for mushrooms
+# toward the robot's side before its own are gone), and behaves as a person beside a robot: the
+# robot's gripper within 0.25 m of the mushroom it is heading for makes it hesitate, or switch
+# to another one, after a reaction time (hrc_planner.skeleton.picking.PickingOperator, "Near
+# the robot"). Where the robot does not foresee the operator, a conflict costs both of them time.
 shared_shelf:
   <<: *defaults
   robot:
@@ -137,9 +141,10 @@ shared_shelf:
     zone_x_min: null
   operator:
     <<: *operator
-    zone_x_max: 2.0
+    zone_x_max: 0.6
+    choice_temperature: 0.3
     sees_robot_target: false
-    hesitation_distance: 0.15
+    hesitation_distance: 0.25
     reaction_time_s: 0.35
     reaction_time_sigma: 0.25
     switch_probability: 0.5

@@ -191,7 +191,7 @@ def test_sees_robot_target_decides_whether_the_operator_may_pick_it(layout, sees
 # The scenario.
 
 
-def test_shared_shelf_loads_and_opens_the_whole_shelf():
+def test_shared_shelf_loads_and_shares_the_shelf():
     from hrc_planner.sim.scenario import LoadScenario
     from hrc_planner.sim.workcell import SampleMushrooms
 
@@ -200,11 +200,20 @@ def test_shared_shelf_loads_and_opens_the_whole_shelf():
     op = sc.operator
     assert op.sees_robot_target is False and default.operator.sees_robot_target is True
     assert op.hesitation_distance > 0 and default.operator.hesitation_distance == 0.0
+    assert op.choice_temperature > 0.1 and default.operator.choice_temperature is None
     assert sc.robot.zone_x_min is None and sc.robot.base_xyz == default.robot.base_xyz
     # The same walking range (the layout's arm gap), but no mushroom is left to the robot.
     assert op.x_range == default.operator.x_range and op.x_range[1] <= 0.15
-    caps = [spec.p_WCap[0] for spec in SampleMushrooms(sc.shelf, sc.mushrooms)]
-    assert max(caps) <= op.zone_x_max and max(caps) > default.operator.zone_x_max
+    caps = np.array([spec.p_WCap[0] for spec in SampleMushrooms(sc.shelf, sc.mushrooms)])
+    # More of the shelf than the default's zone, up to where the arm gap holds (the test below).
+    assert np.sum(caps <= op.zone_x_max) > np.sum(caps <= default.operator.zone_x_max)
+    # The station hands the operator's choice and reaction settings to the simulated operator.
+    from hrc_planner.sim.station import _OperatorConfig
+
+    person = _OperatorConfig(sc)
+    assert (person.choice_temperature, person.hesitation_distance) == (op.choice_temperature, op.hesitation_distance)
+    assert (person.reaction_time_s, person.switch_probability, person.hesitation_max_s) == (
+        op.reaction_time_s, op.switch_probability, op.hesitation_max_s)  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -219,6 +228,7 @@ def test_shared_shelf_loads_and_opens_the_whole_shelf():
         ("{operator: {switch_probability: 1.2}}", "operator.switch_probability: in \\[0, 1\\]"),
         ("{operator: {hesitation_max_s: 0.0}}", "operator.hesitation_max_s: must be > 0"),
         ("{operator: {hesitation_max_s: soon}}", "operator.hesitation_max_s: expected a finite number"),
+        ("{operator: {choice_temperature: -1.0}}", "operator.choice_temperature: in \\[0, 2\\] m"),
     ],
 )
 def test_bad_reaction_values_name_the_key(text, key):
@@ -312,21 +322,23 @@ def test_shared_shelf_closed_loop_metrics_exist_and_agree():
     assert math.isfinite(m.min_separation_m) and m.min_separation_m > 0.0
 
 
-def test_the_shared_shelf_operator_keeps_the_arm_gap_from_the_robot_fixed_links():
-    """As tests/test_sim_layout.py for the default: picking the whole shelf, the operator's
-    body and arms keep ISO 13854's 120 mm arm gap from the robot's pedestal and shoulder."""
+@pytest.mark.parametrize("seed, beyond", [(0, True), (5, False)])  # seed 0 has caps in (0.55, 0.6]
+def test_the_shared_shelf_operator_keeps_the_arm_gap_from_the_robot_fixed_links(seed, beyond):
+    """As tests/test_sim_layout.py for the default: picking wherever its zone lets it (the
+    robot's side included), the operator's body and arms keep ISO 13854's 120 mm arm gap from
+    the robot's pedestal and shoulder (the zone's bound, `zone_x_max`, is set for this)."""
     from hrc_planner.planning.robot_model import SphereCapsuleDistances
-    from hrc_planner.sim.scenario import LoadScenario
+    from hrc_planner.sim.scenario import LoadScenario, SeedScenario
     from hrc_planner.sim.station import MakeHrcStation
 
-    sc = LoadScenario(scenario_name="shared_shelf")
+    sc = SeedScenario(LoadScenario(scenario_name="shared_shelf"), seed)
     st = MakeHrcStation(sc)
     model = st.planner.core.model
     fixed = [i for i, n in enumerate(model.spheres.body_names) if n in ("panda_link0", "panda_link1")]
     model.kinematics.SetArmPositions(model.plant_context, np.asarray(sc.robot.q_home, dtype=float))
     p_WS, r_S = model.kinematics.Calc(model.plant_context)[0][fixed], model.spheres.radius[fixed]
     operator = st.operator
-    available = np.ones(len(st.workcell.mushrooms), dtype=bool)
+    available = np.asarray(st.shelf_state.operator_zone, dtype=bool).copy()  # what it may pick
     worst, picked_right = np.inf, 0
     zoned = LoadScenario(scenario_name="default").operator.zone_x_max  # the default leaves x > this to the robot
     for t in np.arange(0.0, 60.0, 0.04):
@@ -337,7 +349,7 @@ def test_the_shared_shelf_operator_keeps_the_arm_gap_from_the_robot_fixed_links(
         a, b, r = st.body_model.segments(operator.pose(t))
         worst = min(worst, float(SphereCapsuleDistances(p_WS, r_S, a, b, r)[0].min()))
     assert worst >= 0.12, worst
-    assert picked_right >= 1  # it also picked what the zoned default leaves to the robot
+    assert (picked_right >= 1) == beyond  # it also picks what the zoned default leaves to the robot
 
 
 def test_sweep_summary_reports_the_runs_conflict_measures():

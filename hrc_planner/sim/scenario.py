@@ -82,6 +82,9 @@ class OperatorConfig:
     preset: str = "medium"  # one of hrc_planner.skeleton.picking.OPERATOR_PRESETS
     height: Optional[float] = None  # overrides the preset's body height [m]
     speed: Optional[float] = None  # overrides the preset's speed factor
+    # Overrides the preset's choice randomness: the operator chooses the mushroom of least
+    # walking + reach cost plus this times a seeded Gumbel draw [m]; 0 is always the nearest.
+    choice_temperature: Optional[float] = None
     seed: int = 1
     stand_xyz: list[float] = dc.field(default_factory=lambda: [0.05, -0.50, 0.0])
     # Walking range of the pelvis along the shelf; it keeps the operator's body 0.6 m from the
@@ -144,6 +147,8 @@ class OperatorConfig:
         _check(
             0 <= self.occlusion_probability < 1, f"{key}.occlusion_probability", "in [0, 1)"
         )
+        _check(self.choice_temperature is None or 0 <= self.choice_temperature <= 2.0, f"{key}.choice_temperature",
+               "in [0, 2] m")  # fmt: skip
         _check(isinstance(self.sees_robot_target, bool), f"{key}.sees_robot_target", "must be true or false")
         _check(0 <= self.hesitation_distance <= 1.0, f"{key}.hesitation_distance", "in [0, 1] m (0: no hesitation)")
         _check(0.1 <= self.reaction_time_s <= 1.5, f"{key}.reaction_time_s", "in [0.1, 1.5] s")

@@ -178,6 +178,8 @@ def _OperatorConfig(scenario: Scenario):
         changes.update(height=op.height, anthropometry=None)
     if op.speed is not None:
         changes["speed"] = op.speed
+    if op.choice_temperature is not None:
+        changes["choice_temperature"] = op.choice_temperature
     # The operator's reactions to the robot's gripper near its target.
     changes.update(
         hesitation_distance=op.hesitation_distance, reaction_time_s=op.reaction_time_s,
