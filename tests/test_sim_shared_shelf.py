@@ -363,3 +363,15 @@ def test_sweep_summary_reports_the_runs_conflict_measures():
     ]  # fmt: skip
     summary = Summarise(records)["policies"]["reactive"]
     assert (summary["conflicts"], summary["robot_retreats"], summary["operator_hesitation_s"]) == (3.0, 0.5, 1.0)
+
+
+def test_a_run_stopped_early_gives_its_response_measures():
+    """A stopped run's time is rounded; the timelines sampled up to it still fit inside it."""
+    from hrc_planner.sim.run import Simulate
+    from hrc_planner.sim.scenario import LoadScenario
+
+    calls = iter(range(1000))
+    m = Simulate(LoadScenario(scenario_name="shared_shelf"), duration=2.0, progress=False,
+                 stop=lambda: next(calls) >= 6)  # fmt: skip
+    assert m.complete is False and m.duration_s == pytest.approx(0.12)
+    assert m.interaction_delays == 0 and m.conflicts == 0 and m.robot_retreats == 0

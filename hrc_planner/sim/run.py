@@ -462,7 +462,7 @@ def Simulate(
         station.damage_monitor.GetMyContextFromRoot(simulator.get_context())
     )
     op_forces = [c.force_n for c in report.operator_contacts]
-    response = world.response.Metrics(duration)
+    response = world.response.Metrics(max(duration, t))  # t: the last step (duration is rounded)
     robot_on = station.scenario.planner.enabled
     op_status = world.operator_status
     cycles = world.cycle_times + world.operator_cycle_times
