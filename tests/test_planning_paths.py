@@ -263,3 +263,20 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
         cap_low = held[:2] + (p_low[:2] - p_G[:2])
         for p in (cap_low - held[3], cap_low + held[3], p_low[:2], 2 * p_low[:2] - cap_low):
             assert np.all(p >= lo[:2]) and np.all(p <= hi[:2])
+
+
+def test_static_linearization_gradients_match_finite_differences(board_model):
+    """The distance rows' gradients (one spatial Jacobian per body, moved to each witness point)
+    against central differences of the signed distances themselves, pair by pair."""
+    m = board_model
+    q = 0.5 * (Q_A + Q_B) + np.array([0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # near the board, clear of it
+    d, G = m.StaticLinearization(q, max_distance=0.3)
+    assert d.size >= 3 and G.shape == (d.size, 7)
+    h = 1e-6
+    for j in range(7):
+        e = np.zeros(7)
+        e[j] = h
+        d_plus, _ = m.StaticLinearization(q + e, max_distance=0.3)
+        d_minus, _ = m.StaticLinearization(q - e, max_distance=0.3)
+        assert d_plus.shape == d.shape and d_minus.shape == d.shape  # the same pairs, in order
+        np.testing.assert_allclose(G[:, j], (d_plus - d_minus) / (2 * h), atol=2e-4)

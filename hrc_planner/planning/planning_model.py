@@ -96,6 +96,16 @@ class PlanningModel:
             body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
             if body is not None:
                 self._geom_body[gid] = (body, inspector.GetPoseInFrame(gid))
+        # Per robot geometry its row in the stacked poses R_BG [G, 3, 3], p_BG [G, 3] and its
+        # body's row in `_robot_body_list`, for the distance rows' gradients.
+        robot_geoms = [
+            (gid, body, X) for gid, (body, X) in self._geom_body.items() if body.index() in self._robot_bodies
+        ]
+        self._robot_body_list = list({int(b.index()): b for _, b, _ in robot_geoms}.values())
+        body_row = {int(b.index()): k for k, b in enumerate(self._robot_body_list)}
+        self._robot_geom = {gid: (k, body_row[int(b.index())]) for k, (gid, b, _) in enumerate(robot_geoms)}
+        self._R_BG = np.array([X.rotation().matrix() for _, _, X in robot_geoms]).reshape(-1, 3, 3)
+        self._p_BG = np.array([X.translation() for _, _, X in robot_geoms]).reshape(-1, 3)
 
     def BodiesOf(self, geometry_ids) -> frozenset:
         """Body indices (ints) of the given geometries."""
@@ -142,35 +152,56 @@ class PlanningModel:
         self.SetArm(q_arm)
         query = self.scene_graph.get_query_output_port().Eval(self.sg_context)
         world = plant.world_frame()
-        ds, grads = [], []
+        ds = []
+        # The gradients: the velocity of a point P on body B is v_Bo + w_B x r_BoP, so
+        # n . J_v(P) = n . J_v(Bo) + (r_BoP x n) . J_w(B): one spatial Jacobian per body, the
+        # witness points moved to the world in one batch.
+        rows, geoms, bodies, points, normals, signs = [], [], [], [], [], []  # per robot side of a pair
+        robot = self._robot_geom
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(max_distance):
-            if pair.id_A in ignore_geometries or pair.id_B in ignore_geometries:
+            id_a, id_b = pair.id_A, pair.id_B
+            if id_a in ignore_geometries or id_b in ignore_geometries:
                 continue
-            body_a, X_AGa = self._geom_body[pair.id_A]
-            body_b, X_BGb = self._geom_body[pair.id_B]
-            a_robot = body_a.index() in self._robot_bodies
-            b_robot = body_b.index() in self._robot_bodies
+            a_robot, b_robot = id_a in robot, id_b in robot
             if not (a_robot or b_robot):
                 continue
             ds.append(pair.distance)
             if not want_gradient:
                 continue
-            g = np.zeros(len(self.q_indices))
-            for body, X, p, sign, is_robot in (
-                (body_a, X_AGa, pair.p_ACa, 1.0, a_robot),
-                (body_b, X_BGb, pair.p_BCb, -1.0, b_robot),
-            ):
-                if not is_robot:
-                    continue
-                Jq = plant.CalcJacobianTranslationalVelocity(
-                    ctx, JacobianWrtVariable.kQDot, body.body_frame(), X.multiply(p), world, world
-                )
-                g += sign * (pair.nhat_BA_W @ Jq[:, self.q_indices])
-            grads.append(g)
+            i = len(ds) - 1
+            for on_robot, gid, p, sign in ((a_robot, id_a, pair.p_ACa, 1.0), (b_robot, id_b, pair.p_BCb, -1.0)):
+                if on_robot:
+                    rows.append(i)
+                    geoms.append(robot[gid][0])
+                    bodies.append(robot[gid][1])
+                    points.append(p)
+                    normals.append(pair.nhat_BA_W)
+                    signs.append(sign)
         n = len(self.q_indices)
         if not ds:
             return np.zeros(0), np.zeros((0, n))
-        return np.asarray(ds), (np.vstack(grads) if want_gradient else np.zeros((0, n)))
+        if not want_gradient:
+            return np.asarray(ds), np.zeros((0, n))
+        geoms, bodies = np.asarray(geoms, dtype=int), np.asarray(bodies, dtype=int)
+        used = np.unique(bodies)
+        R_WB = np.zeros((len(self._robot_body_list), 3, 3))
+        J = np.zeros((len(self._robot_body_list), 6, n))
+        for k in used:
+            body = self._robot_body_list[k]
+            J[k] = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kQDot, body.body_frame(), np.zeros(3),
+                                                     world, world)[:, self.q_indices]  # fmt: skip
+            R_WB[k] = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
+        # Body origin -> witness point, in world.
+        r_B = np.einsum("sij,sj->si", self._R_BG[geoms], np.asarray(points)) + self._p_BG[geoms]
+        r = np.einsum("sij,sj->si", R_WB[bodies], r_B)
+        nhat = np.asarray(normals)
+        cross = np.stack([r[:, 1] * nhat[:, 2] - r[:, 2] * nhat[:, 1],
+                          r[:, 2] * nhat[:, 0] - r[:, 0] * nhat[:, 2],
+                          r[:, 0] * nhat[:, 1] - r[:, 1] * nhat[:, 0]], axis=1)  # fmt: skip
+        g = np.einsum("si,sij->sj", nhat, J[bodies, 3:]) + np.einsum("si,sij->sj", cross, J[bodies, :3])
+        grads = np.zeros((len(ds), n))
+        np.add.at(grads, np.asarray(rows, dtype=int), np.asarray(signs)[:, None] * g)
+        return np.asarray(ds), grads
 
     def MinDistance(self, q_arm: np.ndarray, *, ignore_geometries=frozenset(), max_distance=0.1) -> float:
         """Smallest signed distance of any robot-scene or robot-robot pair at q_arm [m]."""
