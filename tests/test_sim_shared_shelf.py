@@ -375,3 +375,15 @@ def test_a_run_stopped_early_gives_its_response_measures():
                  stop=lambda: next(calls) >= 6)  # fmt: skip
     assert m.complete is False and m.duration_s == pytest.approx(0.12)
     assert m.interaction_delays == 0 and m.conflicts == 0 and m.robot_retreats == 0
+
+
+def test_a_constructed_conflict_in_the_closed_loop_is_counted():
+    """Two mushrooms mid-shelf: the operator, not told the robot's target, and the robot both go
+    for the same one at the start; the robot gives it up to the operator (a retreat)."""
+    from hrc_planner.sim.run import Simulate
+    from hrc_planner.sim.scenario import LoadScenario
+
+    sc = LoadScenario(scenario_name="shared_shelf", scenario_text="{mushrooms: {count: 2, x_range: [0.2, 0.5]}}")
+    m = Simulate(sc, duration=3.0, progress=False)
+    assert m.conflicts >= 1 and m.robot_retreats >= 1
+    assert m.robot_operator_contacts == 0
