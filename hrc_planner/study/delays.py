@@ -22,6 +22,8 @@ Definitions (docs/metrics.md, "Response to the operator"):
   response whose pick is never completed gives no cycle (`cycles_incomplete`).
 
 Means are over the eligible, resolved reaches (delay) and over the completed cycles (cycle).
+`ResponseTimeline` collects the timelines as the run loop samples them (`hrc_planner.sim.run`)
+and gives a run's `ResponseMetrics`.
 """
 
 from __future__ import annotations
