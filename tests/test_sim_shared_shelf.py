@@ -333,6 +333,9 @@ def test_the_shared_shelf_operator_keeps_the_arm_gap_from_the_robot_fixed_links(
 
     sc = SeedScenario(LoadScenario(scenario_name="shared_shelf"), seed)
     st = MakeHrcStation(sc)
+    # The station: the operator is not told the robot's target, and it sees the gripper.
+    assert st.shelf_state.sees_reserved is False
+    assert st.diagram.GetSubsystemByName("gripper_position") is not None
     model = st.planner.core.model
     fixed = [i for i, n in enumerate(model.spheres.body_names) if n in ("panda_link0", "panda_link1")]
     model.kinematics.SetArmPositions(model.plant_context, np.asarray(sc.robot.q_home, dtype=float))
