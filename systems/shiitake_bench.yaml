@@ -6,7 +6,10 @@
   random_seed: 0
   simulation_duration: 60.0
   plant_config:
-    time_step: 0.002
+    # 4 ms: the control package's squeeze, pull-carry and trade-off trials give the 2 ms
+    # figures within 0.6 % and the same outcomes; at 5 ms and beyond they do not
+    # (bench/physics_step.py).
+    time_step: 0.004
     discrete_contact_approximation: sap
     contact_model: hydroelastic_with_fallback
   robot: &robot
@@ -131,9 +134,9 @@ handover:
 # robot's shoulder; tests/test_sim_shared_shelf.py). It picks by its own preference: the
 # nearest, varied by a seeded draw of 0.3 m of walking cost (so it also goes for mushrooms
 # toward the robot's side before its own are gone), and behaves as a person beside a robot: the
-# robot's gripper within 0.25 m of the mushroom it is heading for makes it hesitate, or switch
-# to another one, after a reaction time (hrc_planner.skeleton.picking.PickingOperator, "Near
-# the robot"). Where the robot does not foresee the operator, a conflict costs both of them time.
+# robot's gripper or arm within 0.25 m of the way to the mushroom it is heading for makes it
+# hesitate, or switch to another one, after a reaction time
+# (hrc_planner.skeleton.picking.PickingOperator, "Near the robot"). Where the robot does not foresee the operator, a conflict costs both of them time.
 shared_shelf:
   <<: *defaults
   robot:

@@ -66,14 +66,27 @@ def test_hesitates_in_a_constructed_conflict_then_resumes_the_same_mushroom(layo
     assert op.hesitation_s == pytest.approx(resume - stop)
 
 
+def test_an_arm_across_the_way_blocks_the_reach(layout):
+    """Not the gripper at the mushroom: a robot point halfway along the rest of the reach."""
+    cfg = OperatorConfig(seed=3, hesitation_distance=0.1, switch_probability=0.0)
+    op, available, t = _Reaching(cfg, layout)
+    target = op.current_target
+    hand = op.pose(t)[op.joint_names.index("r_hand")]
+    across = 0.5 * (hand + layout[0][target])
+    assert np.linalg.norm(across - layout[0][target]) > 0.1  # far from the mushroom itself
+    points = np.stack([FAR, across, [np.nan, 0.0, 0.0]])  # a non-finite point is ignored
+    events, t = _Run(op, available, t, points, 1.5)
+    assert ("hesitate", target) in [(e.kind, e.mushroom_id) for e in events]
+
+
 def test_a_switch_leaves_the_blocked_mushroom_at_once(layout):
     cfg = OperatorConfig(seed=3, hesitation_distance=0.15, switch_probability=1.0)
     op, available, t = _Reaching(cfg, layout)
     target = op.current_target
     events, t = _Run(op, available, t, layout[0][target], 1.5)
     assert [e.kind for e in events if e.mushroom_id == target] == ["switch"]
-    assert op.switches == 1 and op.hesitation_s == 0.0
-    assert op.current_target is not None and op.current_target != target
+    assert op.switches >= 1 and op.hesitation_s == 0.0
+    assert op.current_target != target  # another mushroom, or none while the robot is in the way
 
 
 def test_a_long_wait_ends_in_a_switch(layout):
@@ -123,7 +136,7 @@ def test_does_not_choose_the_mushroom_at_the_gripper(layout):
     blocked = PickingOperator(cfg, *layout)
     blocked.update(0.0, available, layout[0][first])
     assert blocked.current_target is not None and blocked.current_target != first
-    with pytest.raises(ValueError, match="gripper must be a \\[3\\] position"):
+    with pytest.raises(ValueError, match="robot must be \\[K, 3\\] points"):
         blocked.update(0.1, available, [1.0, 2.0])
 
 
@@ -152,7 +165,7 @@ def test_operator_source_hesitates_at_a_fixed_gripper(layout):
     source = OperatorSource(op)
     context = source.CreateDefaultContext()
     context.SetTime(t0)
-    source.GetInputPort("gripper_position").FixValue(context, layout[0][op.current_target])
+    source.GetInputPort("robot_points").FixValue(context, layout[0][op.current_target][None, :])
     simulator = Simulator(source, context)
     simulator.Initialize()
     simulator.AdvanceTo(t0 + 1.5)
@@ -335,7 +348,11 @@ def test_the_shared_shelf_operator_keeps_the_arm_gap_from_the_robot_fixed_links(
     st = MakeHrcStation(sc)
     # The station: the operator is not told the robot's target, and it sees the gripper.
     assert st.shelf_state.sees_reserved is False
-    assert st.diagram.GetSubsystemByName("gripper_position") is not None
+    points = st.diagram.GetSubsystemByName("robot_points")
+    context = st.diagram.CreateDefaultContext()
+    seen = points.GetOutputPort("positions").Eval(points.GetMyContextFromRoot(context))
+    grasp = st.plant.GetFrameByName("panda_grasp").CalcPoseInWorld(st.plant.GetMyContextFromRoot(context))
+    assert seen.shape == (7, 3) and np.allclose(seen[-1], grasp.translation())
     model = st.planner.core.model
     fixed = [i for i, n in enumerate(model.spheres.body_names) if n in ("panda_link0", "panda_link1")]
     model.kinematics.SetArmPositions(model.plant_context, np.asarray(sc.robot.q_home, dtype=float))

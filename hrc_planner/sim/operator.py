@@ -2,9 +2,10 @@
 
 - `OperatorSource`: runs a `PickingOperator` at a periodic update; outputs its true skeleton
   and its status (target, phase, events, hesitation), and answers oracle queries of its future
-  poses. It sees the robot's gripper (`gripper_position`) and reacts to it near its target.
-- `FramePosition`: a frame's position in world from the plant's body poses (the robot's
-  gripper, as the operator sees it).
+  poses. It sees the robot (`robot_points`: its gripper and arm) and reacts to it in the way
+  of its reach.
+- `FramePositions`: frames' positions in world from the plant's body poses (the robot's
+  gripper and arm, as the operator sees them).
 - `SkeletonObserver`: the robot's view of the skeleton: sampled, noisy, with occluded joints.
 - `AddOperatorGeometry` / `OperatorGeometry`: the operator's capsules in SceneGraph, posed
   from the skeleton, visible to illustration, perception and proximity queries but filtered
@@ -55,9 +56,9 @@ class OperatorStatus:
         holding: mushroom in the operator's hand, or None.
         reach_start_time: start of the current cycle's reach [s] (may be ahead), or None.
         events: every event so far, in time order.
-        hesitating: the mushroom the operator waits for (the robot's gripper near it), or None.
+        hesitating: the mushroom the operator waits for (the robot in the way), or None.
         hesitation_s: total time spent hesitating so far [s].
-        switches: targets switched away from because of the gripper.
+        switches: targets switched away from because the robot was in the way.
     """
 
     time: float = 0.0
@@ -87,8 +88,9 @@ class OperatorSource(LeafSystem):
 
     Input ports:
         mushroom_available: abstract np.ndarray[bool] [N]; unconnected means all available.
-        gripper_position: [3] the robot's gripper in world [m]; unconnected means no robot in
-            view (the operator reacts to it only with `hesitation_distance` > 0).
+        robot_points: abstract np.ndarray [K, 3], points on the robot (gripper, arm) in world
+            [m]; unconnected means no robot in view (the operator reacts to it only with
+            `hesitation_distance` > 0).
     Output ports:
         skeleton: abstract `SkeletonFrame`, the true pose at the context time (exact at each
             update, linearly interpolated within a period: sub-millimetre at 60 Hz), or with
@@ -126,7 +128,7 @@ class OperatorSource(LeafSystem):
         self._available = self.DeclareAbstractInputPort(
             "mushroom_available", AbstractValue.Make(np.ones(self._n, dtype=bool))
         )
-        self._gripper = self.DeclareVectorInputPort("gripper_position", 3)
+        self._robot = self.DeclareAbstractInputPort("robot_points", AbstractValue.Make(np.zeros((0, 3))))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Update)
         self.DeclarePeriodicUnrestrictedUpdateEvent(update_period, 0.0, self._Update)
         state_ticket = {self.abstract_state_ticket(self._state_index)}
@@ -159,8 +161,8 @@ class OperatorSource(LeafSystem):
     def _Update(self, context, state):
         op = copy.deepcopy(self.operator(context))
         t = context.get_time()
-        gripper = self._gripper.Eval(context) if self._gripper.HasValue(context) else None
-        op.update(t, self._Available(context), gripper)
+        robot = self._robot.Eval(context) if self._robot.HasValue(context) else None
+        op.update(t, self._Available(context), robot)
         times = np.array([t, t + self._period])
         state.get_mutable_abstract_state(self._state_index).set_value(op)
         state.get_mutable_abstract_state(self._knots_index).set_value(_PoseKnots(times, op.poses(times)))
@@ -189,29 +191,36 @@ class OperatorSource(LeafSystem):
         return self.operator(context).poses(np.asarray(times, dtype=float))
 
 
-class FramePosition(LeafSystem):
-    """The position in world of one frame of a MultibodyPlant.
+class FramePositions(LeafSystem):
+    """The positions in world of frames of a MultibodyPlant.
 
     Input ports:
         body_poses: the plant's `get_body_poses_output_port()` (abstract, one RigidTransform
             per body).
     Output ports:
-        position: [3] p_WF [m].
+        positions: abstract np.ndarray [K, 3], p_WF of each frame [m].
 
     Args:
-        plant: the finalized plant; frame: one of its frames (e.g. the gripper's grasp frame).
+        plant: the finalized plant; frames: K of its frames (e.g. the robot's links and its
+            gripper's grasp frame).
     """
 
-    def __init__(self, plant, frame):
+    def __init__(self, plant, frames):
         super().__init__()
-        self._body = int(frame.body().index())
-        self._p_BF = frame.GetFixedPoseInBodyFrame().translation().copy()
+        frames = list(frames)
+        if not frames:
+            raise ValueError("FramePositions needs at least one frame")
+        self._bodies = [int(f.body().index()) for f in frames]
+        self._p_BF = [f.GetFixedPoseInBodyFrame().translation().copy() for f in frames]
         self._poses = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
-        self.DeclareVectorOutputPort("position", 3, self.CalcPosition, prerequisites_of_calc={self._poses.ticket()})
+        self.DeclareAbstractOutputPort(
+            "positions", lambda: AbstractValue.Make(np.zeros((len(frames), 3))), self.CalcPositions,
+            prerequisites_of_calc={self._poses.ticket()},
+        )  # fmt: skip
 
-    def CalcPosition(self, context, output):
-        X_WB = self._poses.Eval(context)[self._body]
-        output.SetFromVector(X_WB.multiply(self._p_BF))
+    def CalcPositions(self, context, output):
+        poses = self._poses.Eval(context)
+        output.set_value(np.array([poses[b].multiply(p) for b, p in zip(self._bodies, self._p_BF)]))
 
 
 @dataclass

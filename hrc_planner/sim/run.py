@@ -89,7 +89,7 @@ class RunMetrics:
     conflicts: int = 0  # episodes of the robot's target = the mushroom the operator heads for
     robot_retreats: int = 0  # targets the planner gave up before holding them (-> RETREAT)
     operator_hesitation_s: float = 0.0  # time the operator stood waiting for the robot [s]
-    operator_switches: int = 0  # targets the operator switched away from (the gripper near)
+    operator_switches: int = 0  # targets the operator switched away from (the robot in the way)
     robot_idle_s: float = 0.0  # time the robot waited (IDLE or HOLD) [s]
     safety_stops: int = 0  # protective stops: episodes of evasion or separation-monitor stops
     # Collision-free, gentle handling (docs/metrics.md).

@@ -100,9 +100,10 @@ class OperatorConfig:
     # nothing and may go for the mushroom the robot is going for (the shared shelf).
     sees_robot_target: bool = True
     # A person beside a robot (hrc_planner.skeleton.picking.PickingOperator, "Near the
-    # robot"): the robot's gripper within `hesitation_distance` of the mushroom the operator is
-    # heading for makes it hesitate (stop and wait, at most `hesitation_max_s`) or, with
-    # `switch_probability`, switch to another one, after a reaction time drawn per reaction
+    # robot"): the robot's gripper or arm within `hesitation_distance` of the way from the
+    # operator's hand to the mushroom it is heading for makes it hesitate (stop and wait, at
+    # most `hesitation_max_s`) or, with `switch_probability`, switch to another one, after a
+    # reaction time drawn per reaction
     # (log-normal: median `reaction_time_s`, log-sd `reaction_time_sigma`; literature choice
     # reaction times are about 0.3-0.5 s). 0 m: the operator ignores the robot.
     hesitation_distance: float = 0.0  # [m]
@@ -270,7 +271,7 @@ class Scenario:
     policy: str = ""
     plant_config: MultibodyPlantConfig = dc.field(
         default_factory=lambda: MultibodyPlantConfig(
-            time_step=0.002, discrete_contact_approximation="sap"
+            time_step=0.004, discrete_contact_approximation="sap"
         )
     )
     simulator_config: SimulatorConfig = dc.field(

@@ -254,7 +254,7 @@ def MakeHrcStation(
     if scenario.operator.enabled:
         from hrc_planner.sim.operator import (
             AddOperatorGeometry,
-            FramePosition,
+            FramePositions,
             OperatorSource,
             SkeletonObserver,
             SkeletonObserverConfig,
@@ -267,11 +267,13 @@ def MakeHrcStation(
         source = builder.AddSystem(OperatorSource(operator))
         source.set_name("operator")
         builder.Connect(shelf_state.GetOutputPort("mushroom_available"), source.GetInputPort("mushroom_available"))
-        if op_cfg.hesitation_distance > 0:  # the operator sees where the robot's gripper is
-            gripper = builder.AddSystem(FramePosition(plant, plant.GetFrameByName(M.PANDA_GRASP_FRAME, robot)))
-            gripper.set_name("gripper_position")
-            builder.Connect(plant.get_body_poses_output_port(), gripper.GetInputPort("body_poses"))
-            builder.Connect(gripper.GetOutputPort("position"), source.GetInputPort("gripper_position"))
+        if op_cfg.hesitation_distance > 0:  # the operator sees the robot's arm and gripper
+            frames = [plant.GetFrameByName(f"panda_link{k}", robot) for k in range(3, 8)]
+            frames += [plant.GetFrameByName(M.PANDA_HAND_LINK, robot), plant.GetFrameByName(M.PANDA_GRASP_FRAME, robot)]
+            robot_points = builder.AddSystem(FramePositions(plant, frames))
+            robot_points.set_name("robot_points")
+            builder.Connect(plant.get_body_poses_output_port(), robot_points.GetInputPort("body_poses"))
+            builder.Connect(robot_points.GetOutputPort("positions"), source.GetInputPort("robot_points"))
         # Sample the skeleton at the operator's update rate (as a motion tracker would), so the
         # plant's per-step geometry queries do not re-evaluate the operator's motion.
         skeleton_hold = builder.AddSystem(

@@ -34,8 +34,8 @@ from hrc_planner.skeleton.picking_body import (  # noqa: F401  (the channel layo
 )
 
 PHASES: tuple[str, ...] = ("idle", "walk", "reach", "grip", "twist", "carry", "place", "return", "hesitate")
-# "hesitate", "resume" and "switch": the operator's reactions to the robot's gripper near its
-# target (`PickingOperator`, "Near the robot").
+# "hesitate", "resume" and "switch": the operator's reactions to the robot in the way of its
+# reach (`PickingOperator`, "Near the robot").
 EVENT_KINDS: tuple[str, ...] = ("reach_start", "grip", "detach", "place", "hesitate", "resume", "switch")
 # Bounds of a drawn reaction time [s]: no faster than a simple reaction, no slower than a
 # distracted one.
@@ -139,9 +139,9 @@ class OperatorConfig:
             within 0.7-1.5 times Fitts' law), in place of the minimum-jerk reach.
         choice_temperature: randomness of the target choice [m of walking/reach cost].
         idle_s: re-check period when nothing is reachable [s].
-        hesitation_distance: the robot's gripper within this distance of the operator's target
-            (before the grip) makes the operator react ("Near the robot" in `PickingOperator`);
-            0 ignores the robot [m].
+        hesitation_distance: the robot (its gripper or arm) within this distance of the rest of
+            the operator's reach (before the grip) makes it react ("Near the robot" in
+            `PickingOperator`); 0 ignores the robot [m].
         reaction_time_s, reaction_time_sigma: median [s] and log-sd of the log-normal reaction
             time drawn per reaction (kept within REACTION_TIME_BOUNDS_S).
         switch_probability: chance that a reaction is a switch to another mushroom (else the
@@ -443,18 +443,21 @@ class PickingOperator:
     it, plus `choice_temperature` times a seeded Gumbel draw (its own preference: nearest,
     varied per seed and cycle).
 
-    Near the robot (with `hesitation_distance` d > 0 and the robot's gripper given to
-    `update`), the operator behaves as a person working beside a robot:
-    - it does not choose a mushroom the gripper is within d of;
-    - while walking to or reaching for its target (before the grip), when the gripper comes
-      within d of the target's grip point, it notices it after a reaction time (log-normal,
-      median `reaction_time_s`, log-sd `reaction_time_sigma`, drawn per reaction); if the
-      gripper is still within d then, it reacts: with `switch_probability` it *switches* (a
-      new choice from where it is, the blocked mushroom left out while the gripper is near
-      it), else it *hesitates*: it stops where it is (hand and body brought to rest) and waits;
-    - hesitating, it resumes the reach to the same mushroom one reaction time after the
-      gripper has left the d-ball (a new reach, `reach_start`), or switches after waiting
-      `hesitation_max_s` with the gripper still there; it also ends when the mushroom is taken.
+    Near the robot (with `hesitation_distance` d > 0 and points on the robot, its gripper and
+    arm, given to `update`), the operator behaves as a person working beside a robot. A
+    mushroom is *blocked* when a robot point lies within d of the rest of the reach to it: the
+    segment from the operator's active hand to the mushroom's grip point (so the gripper at
+    the mushroom, or the arm across the way to it).
+    - It does not choose a blocked mushroom.
+    - While walking to or reaching for its target (before the grip), when the target becomes
+      blocked, it notices it after a reaction time (log-normal, median `reaction_time_s`,
+      log-sd `reaction_time_sigma`, drawn per reaction); if the target is still blocked then,
+      it reacts: with `switch_probability` it *switches* (a new choice from where it is, the
+      blocked mushrooms left out), else it *hesitates*: it stops where it is (hand and body
+      brought to rest) and waits.
+    - Hesitating, it resumes the reach to the same mushroom one reaction time after the way
+      has cleared (a new reach, `reach_start`), or switches after waiting `hesitation_max_s`
+      with the way still blocked; it also ends when the mushroom is taken.
     Reaction times: human simple reaction times are about 0.2-0.25 s and choice reaction times
     about 0.3-0.5 s (literature values: Luce, "Response Times", 1986; Hick, Q. J. Exp. Psychol.
     4:11-26, 1952); noticing a robot and deciding to wait or switch is a choice, hence the
@@ -514,10 +517,11 @@ class PickingOperator:
         self._gripped = False
         self._holding: Optional[int] = None
         self.body.reach_start_time: Optional[float] = None
-        # Near the robot (class docstring): the gripper last seen, a pending reaction
-        # (time it takes effect, target), a hesitation (target, start), when the waiting
-        # operator sees the gripper gone (resume time), and the totals.
-        self._gripper: Optional[np.ndarray] = None
+        # Near the robot (class docstring): the robot's points and the active hand last seen,
+        # a pending reaction (time it takes effect, target), a hesitation (target, start), when
+        # the waiting operator sees the way clear (resume time), and the totals.
+        self._robot: Optional[np.ndarray] = None
+        self._hand: Optional[np.ndarray] = None
         self._notice: Optional[tuple[float, int]] = None
         self._hesitation: Optional[tuple[int, float]] = None
         self._clear_at: Optional[float] = None
@@ -600,14 +604,15 @@ class PickingOperator:
         return self.body.compose(x, idx, times, self._tl.arrays)
 
     # ----- the simulator tick -----
-    def update(self, t: float, available, gripper=None) -> list[OperatorEvent]:
+    def update(self, t: float, available, robot=None) -> list[OperatorEvent]:
         """Advance the state machine to time t [s].
 
         Args:
             t: current time [s], not before the last update.
             available: [N] bool, the mushrooms still on the shelf and free to pick.
-            gripper: [3] the robot's gripper in world [m], or None (no robot in view); used
-                only with `hesitation_distance` > 0 (class docstring, "Near the robot").
+            robot: [K, 3] points on the robot (its gripper and arm) in world [m], or [3] (the
+                gripper), or None (no robot in view); used only with `hesitation_distance` > 0
+                (class docstring, "Near the robot"); non-finite rows are ignored.
         Returns:
             The events whose time lies in (last update, t], in time order.
         """
@@ -618,19 +623,23 @@ class PickingOperator:
         if available.shape != (self.targets.shape[0],):
             raise ValueError(f"available must be [N={self.targets.shape[0]}] bool, got {available.shape}")
         available = available.astype(bool)
-        self._gripper = None
-        if gripper is not None and self.config.hesitation_distance > 0:
-            gripper = np.asarray(gripper, dtype=float).reshape(-1)
-            if gripper.shape != (3,):
-                raise ValueError(f"gripper must be a [3] position, got shape {gripper.shape}")
-            self._gripper = gripper if np.isfinite(gripper).all() else None
+        self._robot = self._hand = None
+        if robot is not None and self.config.hesitation_distance > 0:
+            points = np.asarray(robot, dtype=float)
+            points = points.reshape(1, -1) if points.ndim == 1 else points
+            if points.ndim != 2 or points.shape[1] != 3:
+                raise ValueError(f"robot must be [K, 3] points (or a [3] point), got shape {np.shape(robot)}")
+            points = points[np.isfinite(points).all(axis=1)]
+            if len(points):
+                self._robot = points
+                self._hand = self.pose(t)[_J["r_hand" if self._state(t)[3] else "l_hand"]]
         out: list[OperatorEvent] = []
         if self._target is not None and not self._gripped and not available[self._target]:
             # The target was taken before the grip: keep what already happened, re-plan from t.
             self._EndHesitation(t)
             out += self._Interrupt(t)
             self._plan_cycle(t, available)
-        elif self._gripper is not None:
+        elif self._robot is not None:
             out += self._React(t, available)
         while True:
             while self._pending and self._pending[0].time <= t:
@@ -667,8 +676,17 @@ class PickingOperator:
         rng = np.random.default_rng((self._seed, 2, self._n_reactions))
         return bool(rng.random() < self.config.switch_probability)
 
+    def _Blocked(self, hand: np.ndarray) -> np.ndarray:
+        """[N] bool: a robot point within `hesitation_distance` of the segment from `hand` [3]
+        to each mushroom's grip point."""
+        ab = self.targets - hand  # [N, 3]
+        ap = self._robot - hand  # [K, 3]
+        s = np.clip((ab @ ap.T) / np.maximum(np.sum(ab * ab, axis=1), 1e-12)[:, None], 0.0, 1.0)  # [N, K]
+        d = np.linalg.norm(ap[None, :, :] - s[..., None] * ab[:, None, :], axis=-1)  # [N, K]
+        return d.min(axis=1) < self.config.hesitation_distance
+
     def _Near(self, i: int) -> bool:
-        return bool(np.linalg.norm(self.targets[i] - self._gripper) < self.config.hesitation_distance)
+        return bool(self._Blocked(self._hand)[i])
 
     def _EndHesitation(self, t: float) -> None:
         if self._hesitation is not None:
@@ -676,7 +694,7 @@ class PickingOperator:
         self._hesitation, self._clear_at, self._notice = None, None, None
 
     def _React(self, t: float, available) -> list[OperatorEvent]:
-        """The reactions to the gripper near the target (class docstring); returns events."""
+        """The reactions to the robot in the way to the target (class docstring); returns events."""
         cfg = self.config
         if self._hesitation is not None:
             i, since = self._hesitation
@@ -718,7 +736,7 @@ class PickingOperator:
         e = OperatorEvent(t, "switch", i)
         self.events.append(e)
         self.switches += 1
-        self._plan_cycle(t, available)  # the gripper is near i: it is left out
+        self._plan_cycle(t, available)  # i is blocked: it is left out
         return out + [e]
 
     def _Hesitate(self, t: float, i: int) -> list[OperatorEvent]:
@@ -829,8 +847,8 @@ class PickingOperator:
         arms = [arm_fixed] if arm_fixed is not None else (
             [True, False] if cfg.handedness == "both" else [cfg.handedness == "right"])  # fmt: skip
         available = np.asarray(available, dtype=bool).copy()
-        if self._gripper is not None:  # not where the robot's gripper is
-            available &= np.linalg.norm(self.targets - self._gripper, axis=1) >= cfg.hesitation_distance
+        if self._robot is not None:  # not where the robot is in the way
+            available &= ~self._Blocked(hand_W)
         if prefer is not None and available[prefer]:  # resuming: the same mushroom, if it can
             only = np.zeros_like(available)
             only[prefer] = True
