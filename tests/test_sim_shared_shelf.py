@@ -79,6 +79,23 @@ def test_an_arm_across_the_way_blocks_the_reach(layout):
     assert ("hesitate", target) in [(e.kind, e.mushroom_id) for e in events]
 
 
+def test_it_does_not_walk_into_the_robot(layout):
+    """A robot point where the operator's own elbow will be 0.9 s into its walk, away from the
+    way from its hand to the mushroom: it stops before it gets there."""
+    cfg = OperatorConfig(seed=3, hesitation_distance=0.1, switch_probability=0.0)
+    op = PickingOperator(cfg, *layout)
+    available = np.ones(len(layout[0]), dtype=bool)
+    op.update(0.0, available, FAR)
+    assert op.phase == "walk"
+    elbow = op.joint_names.index("r_elbow")
+    point = op.poses([0.9])[0, elbow] + [0.0, -0.05, 0.0]
+    events, t = _Run(op, available, 0.0, point, 1.0)
+    assert ("hesitate", op.current_target) in [(e.kind, e.mushroom_id) for e in events]
+    stop = next(e.time for e in events if e.kind == "hesitate")
+    closest = min(np.linalg.norm(op.pose(s)[elbow] - point) for s in np.arange(0.0, t, DT))
+    assert stop < 0.9 and closest > 0.05
+
+
 def test_a_switch_leaves_the_blocked_mushroom_at_once(layout):
     cfg = OperatorConfig(seed=3, hesitation_distance=0.15, switch_probability=1.0)
     op, available, t = _Reaching(cfg, layout)

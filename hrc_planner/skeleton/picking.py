@@ -40,6 +40,13 @@ EVENT_KINDS: tuple[str, ...] = ("reach_start", "grip", "detach", "place", "hesit
 # Bounds of a drawn reaction time [s]: no faster than a simple reaction, no slower than a
 # distracted one.
 REACTION_TIME_BOUNDS_S = (0.1, 1.5)
+# How far ahead the operator looks along its own planned motion for the robot in the way [s],
+# and the upper-body joints (with the midpoints of the upper arms and forearms) it checks.
+LOOKAHEAD_S = (0.25, 0.5, 0.75, 1.0)
+_BODY_JOINTS = [PICKING_21.index(n) for n in ("pelvis", "spine", "chest", "neck", "head", "l_shoulder", "l_elbow",
+                "l_wrist", "l_hand", "r_shoulder", "r_elbow", "r_wrist", "r_hand")]  # fmt: skip
+_ARM_BONES = [(PICKING_21.index(a), PICKING_21.index(b)) for a, b in (
+    ("l_shoulder", "l_elbow"), ("l_elbow", "l_wrist"), ("r_shoulder", "r_elbow"), ("r_elbow", "r_wrist"))]  # fmt: skip
 
 
 
@@ -447,7 +454,9 @@ class PickingOperator:
     arm, given to `update`), the operator behaves as a person working beside a robot. A
     mushroom is *blocked* when a robot point lies within d of the rest of the reach to it: the
     segment from the operator's active hand to the mushroom's grip point (so the gripper at
-    the mushroom, or the arm across the way to it).
+    the mushroom, or the arm across the way to it). Its target is also blocked when its own
+    planned motion toward it (upper body and arms, `LOOKAHEAD_S` ahead) comes within d of a
+    robot point: it does not walk or reach into the robot.
     - It does not choose a blocked mushroom.
     - While walking to or reaching for its target (before the grip), when the target becomes
       blocked, it notices it after a reaction time (log-normal, median `reaction_time_s`,
@@ -522,6 +531,7 @@ class PickingOperator:
         # the waiting operator sees the way clear (resume time), and the totals.
         self._robot: Optional[np.ndarray] = None
         self._hand: Optional[np.ndarray] = None
+        self._t_now = t0
         self._notice: Optional[tuple[float, int]] = None
         self._hesitation: Optional[tuple[int, float]] = None
         self._clear_at: Optional[float] = None
@@ -631,7 +641,7 @@ class PickingOperator:
                 raise ValueError(f"robot must be [K, 3] points (or a [3] point), got shape {np.shape(robot)}")
             points = points[np.isfinite(points).all(axis=1)]
             if len(points):
-                self._robot = points
+                self._robot, self._t_now = points, t
                 self._hand = self.pose(t)[_J["r_hand" if self._state(t)[3] else "l_hand"]]
         out: list[OperatorEvent] = []
         if self._target is not None and not self._gripped and not available[self._target]:
@@ -686,7 +696,15 @@ class PickingOperator:
         return d.min(axis=1) < self.config.hesitation_distance
 
     def _Near(self, i: int) -> bool:
-        return bool(self._Blocked(self._hand)[i])
+        """Whether the target i is blocked (class docstring): the way from the hand to it, or the
+        operator's own planned motion over the look-ahead."""
+        if self._Blocked(self._hand)[i]:
+            return True
+        poses = self.poses(self._t_now + np.asarray(LOOKAHEAD_S))
+        body = np.concatenate([poses[:, _BODY_JOINTS].reshape(-1, 3),
+                               0.5 * (poses[:, [a for a, _ in _ARM_BONES]] + poses[:, [b for _, b in _ARM_BONES]]).reshape(-1, 3)])  # fmt: skip
+        d = np.linalg.norm(body[:, None, :] - self._robot[None, :, :], axis=-1)
+        return bool(d.min() < self.config.hesitation_distance)
 
     def _EndHesitation(self, t: float) -> None:
         if self._hesitation is not None:
