@@ -424,3 +424,22 @@ def test_a_constructed_conflict_in_the_closed_loop_is_counted():
     m = Simulate(sc, duration=3.0, progress=False)
     assert m.conflicts >= 1 and m.robot_retreats >= 1
     assert m.robot_operator_contacts == 0
+
+
+def test_with_everything_blocked_it_steps_away_from_the_robot(layout):
+    cfg = OperatorConfig(seed=3, hesitation_distance=0.25)
+    op = PickingOperator(cfg, *layout)
+    nothing = np.zeros(len(layout[0]), dtype=bool)
+    chest = op.pose(0.0)[op.joint_names.index("chest")]
+    robot = chest + [0.15, 0.05, 0.0]  # beside its chest, on its right
+    root0 = op.pose(0.0)[op.joint_names.index("pelvis")][:2]
+    for k in range(int(1.5 / DT)):
+        op.update(k * DT, nothing, robot)
+    root = op.pose(op.time)[op.joint_names.index("pelvis")][:2]
+    assert op.current_target is None and root[0] < root0[0] - 0.1 and root[1] <= root0[1]
+    assert np.linalg.norm(op.pose(op.time)[op.joint_names.index("chest")] - robot) > 0.25
+    # Without the robot near, it stands where it is.
+    still = PickingOperator(cfg, *layout)
+    for k in range(int(1.5 / DT)):
+        still.update(k * DT, nothing, FAR)
+    np.testing.assert_allclose(still.pose(still.time)[still.joint_names.index("pelvis")][:2], root0, atol=1e-6)

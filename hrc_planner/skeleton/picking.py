@@ -43,6 +43,7 @@ REACTION_TIME_BOUNDS_S = (0.1, 1.5)
 # How far ahead the operator looks along its own planned motion for the robot in the way [s],
 # and the upper-body joints (with the midpoints of the upper arms and forearms) it checks.
 LOOKAHEAD_S = (0.25, 0.5, 0.75, 1.0)
+BACK_OFF_M = 0.3  # the step away from a robot beside it when it has nothing to pick [m]
 _BODY_JOINTS = [PICKING_21.index(n) for n in ("pelvis", "spine", "chest", "neck", "head", "l_shoulder", "l_elbow",
                 "l_wrist", "l_hand", "r_shoulder", "r_elbow", "r_wrist", "r_hand")]  # fmt: skip
 _ARM_BONES = [(PICKING_21.index(a), PICKING_21.index(b)) for a, b in (
@@ -467,6 +468,8 @@ class PickingOperator:
     - Hesitating, it resumes the reach to the same mushroom one reaction time after the way
       has cleared (a new reach, `reach_start`), or switches after waiting `hesitation_max_s`
       with the way still blocked; it also ends when the mushroom is taken.
+    - With nothing it may choose and the robot within d of its upper body, it steps
+      `BACK_OFF_M` away from the robot (and back from the shelf) before it looks again.
     Reaction times: human simple reaction times are about 0.2-0.25 s and choice reaction times
     about 0.3-0.5 s (literature values: Luce, "Response Times", 1986; Hick, Q. J. Exp. Psychol.
     4:11-26, 1952); noticing a robot and deciding to wait or switch is a choice, hence the
@@ -773,6 +776,24 @@ class PickingOperator:
         self.events.append(e)
         return out + [e]
 
+    def _BackOff(self, root: np.ndarray, pose: np.ndarray) -> Optional[np.ndarray]:
+        """Where to step to [2] when a robot point is within `hesitation_distance` of the upper
+        body of `pose` [21, 3] (a step of BACK_OFF_M away from it, back from the shelf and
+        along it within the walking range), or None when none is that near."""
+        if self._robot is None:
+            return None
+        body = pose[_BODY_JOINTS]
+        d = np.linalg.norm(body[:, None, :] - self._robot[None, :, :], axis=-1)
+        if d.min() >= self.config.hesitation_distance:
+            return None
+        k = np.unravel_index(np.argmin(d), d.shape)[1]
+        away = pose[_J["chest"], :2] - self._robot[k, :2]  # from the nearest robot point to the trunk
+        away = away / max(np.linalg.norm(away), 1e-9) + np.array([0.0, -0.5])  # and back from the shelf
+        step = root + BACK_OFF_M * away / np.linalg.norm(away)
+        lo, hi = self.config.walk_x_range
+        step = np.array([np.clip(step[0], lo, hi), np.clip(step[1], self.config.stand_y - BACK_OFF_M, root[1])])
+        return step if np.linalg.norm(step - root) > 0.03 else None
+
     def _Feet(self, x: np.ndarray, pose: np.ndarray) -> list:
         """Where the feet of `pose` [21, 3] are relative to the hips, in B at motion state x
         (non-zero when re-planning mid-step)."""
@@ -899,6 +920,10 @@ class PickingOperator:
         b = _Builder(t, x, v, a, arm_right, rest, self._step_length, foot0)
         if choice is None:  # nothing to pick: stand (lowering a raised hand) and look again
             end, T = {"yaw": x[_YAW]}, cfg.idle_s
+            away = self._BackOff(root_now, pose)
+            if away is not None:  # the robot beside it: a step away first
+                end["root"] = away
+                T = max(T, self._move_time(away - root_now, x[_YAW]))
             if not rest:
                 hB, dB = self.body.rest_hand_B(arm_right)
                 end.update(hand=hB, hdir=dB, trunk=np.zeros(3))
