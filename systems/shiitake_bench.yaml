@@ -6,10 +6,9 @@
   random_seed: 0
   simulation_duration: 60.0
   plant_config:
-    # 4 ms: the control package's squeeze, pull-carry and trade-off trials give the 2 ms
-    # figures within 0.6 % and the same outcomes; at 5 ms and beyond they do not
+    # 2 ms: the control package's trials also hold at 3-4 ms, the closed loop's grip does not
     # (bench/physics_step.py).
-    time_step: 0.004
+    time_step: 0.002
     discrete_contact_approximation: sap
     contact_model: hydroelastic_with_fallback
   robot: &robot

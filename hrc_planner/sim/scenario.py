@@ -271,7 +271,7 @@ class Scenario:
     policy: str = ""
     plant_config: MultibodyPlantConfig = dc.field(
         default_factory=lambda: MultibodyPlantConfig(
-            time_step=0.004, discrete_contact_approximation="sap"
+            time_step=0.002, discrete_contact_approximation="sap"
         )
     )
     simulator_config: SimulatorConfig = dc.field(
