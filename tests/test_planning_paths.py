@@ -280,3 +280,19 @@ def test_static_linearization_gradients_match_finite_differences(board_model):
         d_minus, _ = m.StaticLinearization(q - e, max_distance=0.3)
         assert d_plus.shape == d.shape and d_minus.shape == d.shape  # the same pairs, in order
         np.testing.assert_allclose(G[:, j], (d_plus - d_minus) / (2 * h), atol=2e-4)
+
+
+def test_the_batched_polyline_check_agrees_with_the_edge_checks(board_model):
+    """PolylineFree (one batched configuration check) against Drake's edge check per segment,
+    on random polylines around the board: free exactly when every edge is."""
+    contact = board_model.contact
+    rng = np.random.default_rng(3)
+    verdicts = []
+    for _ in range(30):
+        waypoints = np.stack([Q_A + (Q_B - Q_A) * x for x in np.sort(rng.uniform(0, 1, 3))])
+        waypoints = waypoints + rng.normal(0.0, 0.15, waypoints.shape)
+        edges = all(contact.EdgeFree(a, b, 0.04) for a, b in zip(waypoints[:-1], waypoints[1:]))
+        assert contact.PolylineFree(waypoints, 0.04) == edges
+        verdicts.append(edges)
+    assert any(verdicts) and not all(verdicts)  # both outcomes were tested
+    assert contact.PolylineFree(Q_A[None], 0.04) == contact.ConfigFree(Q_A, 0.04)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Iterable, Optional, Sequence
 
 import numpy as np
+from pydrake.common import Parallelism
 from pydrake.multibody.tree import BodyIndex
 
 from hrc_planner.planning.timing import FitJointPath
@@ -113,8 +114,12 @@ class StaticChecker:
         return bool(self.checker.CheckEdgeCollisionFree(self.Full(q_a, fingers), self.Full(q_b, fingers)))
 
     def PolylineFree(self, waypoints: np.ndarray, fingers: float) -> bool:
-        """Every edge of the polyline [M, n] is free."""
-        return all(self.EdgeFree(a, b, fingers) for a, b in zip(waypoints[:-1], waypoints[1:]))
+        """Every edge of the polyline [M, n] is free: the configurations the checker's edge
+        checks would test (each edge at the edge step, ends included), in one batched call."""
+        waypoints = np.atleast_2d(np.asarray(waypoints, float))
+        points = Densify(waypoints, self.checker.edge_step_size()) if len(waypoints) > 1 else waypoints
+        free = self.checker.CheckConfigsCollisionFree([self.Full(q, fingers) for q in points], Parallelism(1))
+        return bool(all(free))
 
     def SplineFree(self, waypoints: np.ndarray, fingers: float) -> bool:
         """The natural cubic spline through the waypoints (what the time parameterisation

@@ -88,6 +88,10 @@ class Waypoints:
         self.mushroom_geometries = [frozenset(g) for g in (mushroom_geometries or [])]
         self.mushroom_bodies = [model.BodiesOf(g) for g in self.mushroom_geometries]
         self.timing, self.slow_timing = MakeTimings(model, settings)
+        if settings.timing_backend == "toppra":
+            # Loaded with the planner, not at the first reference of a run: importing toppra
+            # (it loads matplotlib) takes seconds.
+            import toppra  # noqa: F401
         # Collision-free paths; blocked straight edges detour through home or the hub before any search.
         self.paths = PathPlanner(model.static, model.q_lower, model.q_upper, model.path_config,
                                  via=_Distinct([self.q_home, self.q_hub]))  # fmt: skip
