@@ -76,7 +76,7 @@ class MinimumJerkReach:
             base[J[f"{side}_hip"]] = base[J["pelvis"]] + (0.1 if side == "l" else -0.1) * zh
             base[J[f"{side}_knee"]] = base[J[f"{side}_hip"]] - 0.45 * up
             base[J[f"{side}_ankle"]] = base[J[f"{side}_hip"]] - 0.85 * up
-        self._base, self._J, self._up, self._z = base, J, up, z
+        self._base, self._J, self._up, self._zh = base, J, up, zh
         self._events = [self._Event("grip", self.t_arrive, target), self._Event("detach", self.t_detach, target)]
         self._t = -np.inf
 
@@ -90,7 +90,9 @@ class MinimumJerkReach:
         P[J["r_hand"]] = h
         P[J["r_wrist"]] = h - 0.05 * up
         P[J["r_fingertip"]] = h + 0.05 * up
-        P[J["r_elbow"]] = h - 0.28 * up + 0.12 * self._z
+        # The elbow below the hand and behind it, away from the robot (along the approach's
+        # horizontal direction: with a grasp from below, along z it would sit at the stipe).
+        P[J["r_elbow"]] = h - 0.28 * up + 0.12 * self._zh
         return P
 
     def poses(self, times):
