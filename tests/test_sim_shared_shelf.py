@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from hrc_planner.skeleton.picking import OperatorConfig, PickingOperator, default_picking_layout
-from hrc_planner.study.conflicts import ConflictCounter, OperatorHeadingFor, RetreatCounter
-from hrc_planner.study.delays import ResponseTimeline
+from hrc_planner.sim.conflicts import ConflictCounter, OperatorHeadingFor, RetreatCounter
+from hrc_planner.sim.delays import ResponseTimeline
 
 DT = 1.0 / 60.0
 FAR = np.array([5.0, 5.0, 5.0])  # a gripper nowhere near the shelf

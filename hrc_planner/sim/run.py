@@ -30,8 +30,8 @@ from hrc_planner.errors import WriteBytesAtomic
 from hrc_planner.planning.types import MushroomStatus
 from hrc_planner.sim.scenario import Scenario
 from hrc_planner.sim.station import HrcStation, MakeHrcStation
-from hrc_planner.study.conflicts import MASKING_MODES, ConflictCounter, OperatorHeadingFor, RetreatCounter
-from hrc_planner.study.delays import ResponseTimeline
+from hrc_planner.sim.conflicts import MASKING_MODES, ConflictCounter, OperatorHeadingFor, RetreatCounter
+from hrc_planner.sim.delays import ResponseTimeline
 
 ON_BAG, TAKEN_BY_OPERATOR, HELD_BY_ROBOT, IN_CRATE, LOST = (
     MushroomStatus.ON_BAG, MushroomStatus.TAKEN_BY_OPERATOR, MushroomStatus.HELD_BY_ROBOT,
@@ -74,7 +74,7 @@ class RunMetrics:
     throughput_per_min: float = 0.0  # mushrooms in either crate per minute (operator + robot)
     mushroom_cycle_time_s: Optional[float] = None  # mean over every completed pick, both agents
     operator_cycle_time_s: Optional[float] = None  # mean operator cycle: reach start -> placed
-    # The robot's response to the operator's reaches (hrc_planner.study.delays, docs/metrics.md
+    # The robot's response to the operator's reaches (hrc_planner.sim.delays, docs/metrics.md
     # "Response to the operator"): the mean delay from a reach the robot can respond to until
     # it is at a fitting pre-configured grasp (censored at the window); None without robot.
     interaction_delay_s: Optional[float] = None
@@ -334,7 +334,7 @@ class WorldManager:
     def _Reachable(self, target: int) -> bool:
         """Whether the robot could respond to a reach for `target` now: in independent picking
         some other mushroom in its workspace is still on the bags, in the meeting modes the
-        target is (hrc_planner.study.delays)."""
+        target is (hrc_planner.sim.delays)."""
         on_bag = (self.status == ON_BAG) & self.robot_workspace
         if self.response.rule == "same":
             return bool(on_bag[target])
@@ -527,7 +527,7 @@ def InteractionDelays(reach_onsets, preconfigured_at) -> list[float]:
     """Per operator reach onset, the time until the robot is next at a pre-configured grasp
     (onsets after the robot's last one give none) [s]: the earlier definition of the delay,
     which counted every reach (`RunMetrics.interaction_delay_s` is now the response measure of
-    hrc_planner.study.delays)."""
+    hrc_planner.sim.delays)."""
     arrivals = np.sort(np.asarray(preconfigured_at, dtype=float))
     out = []
     for t0 in reach_onsets:

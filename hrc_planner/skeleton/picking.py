@@ -443,7 +443,358 @@ class _Timeline:
         return x, v, a, idx
 
 
-class PickingOperator:
+class _NearRobot:
+    """The operator near the robot (`PickingOperator`, "Near the robot"): what blocks a
+    mushroom, the reaction time, hesitating, switching and stepping back. A part of
+    `PickingOperator`, on its plan and state."""
+
+    def _Interrupt(self, t) -> list[OperatorEvent]:
+        """Cuts the plan at t, keeping the reach starts already passed (returned, recorded)."""
+        keep = [e for e in self._pending if e.kind == "reach_start" and e.time <= t]
+        self.events += keep
+        self._pending = []
+        self._truncate(t)
+        return keep
+
+    def _ReactionTime(self) -> float:
+        cfg = self.config
+        self._n_reactions += 1
+        rng = np.random.default_rng((self._seed, 1, self._n_reactions))
+        rt = cfg.reaction_time_s * float(np.exp(cfg.reaction_time_sigma * rng.standard_normal()))
+        return float(np.clip(rt, *REACTION_TIME_BOUNDS_S))
+
+    def _Switches(self) -> bool:
+        rng = np.random.default_rng((self._seed, 2, self._n_reactions))
+        return bool(rng.random() < self.config.switch_probability)
+
+    def _Blocked(self, hand: np.ndarray) -> np.ndarray:
+        """[N] bool: a robot point within `hesitation_distance` of the segment from `hand` [3]
+        to each mushroom's grip point."""
+        ab = self.targets - hand  # [N, 3]
+        ap = self._robot - hand  # [K, 3]
+        s = np.clip((ab @ ap.T) / np.maximum(np.sum(ab * ab, axis=1), 1e-12)[:, None], 0.0, 1.0)  # [N, K]
+        d = np.linalg.norm(ap[None, :, :] - s[..., None] * ab[:, None, :], axis=-1)  # [N, K]
+        return d.min(axis=1) < self.config.hesitation_distance
+
+    def _Near(self, i: int) -> bool:
+        """Whether the target i is blocked (class docstring): the way from the hand to it, or the
+        operator's own planned motion over the look-ahead."""
+        if self._Blocked(self._hand)[i]:
+            return True
+        poses = self.poses(self._t_now + np.asarray(LOOKAHEAD_S))
+        body = np.concatenate([poses[:, _BODY_JOINTS].reshape(-1, 3),
+                               0.5 * (poses[:, [a for a, _ in _ARM_BONES]] + poses[:, [b for _, b in _ARM_BONES]]).reshape(-1, 3)])  # fmt: skip
+        d = np.linalg.norm(body[:, None, :] - self._robot[None, :, :], axis=-1)
+        return bool(d.min() < self.config.hesitation_distance)
+
+    def _EndHesitation(self, t: float) -> None:
+        if self._hesitation is not None:
+            self._hesitation_done_s += max(t - self._hesitation[1], 0.0)
+        self._hesitation, self._clear_at, self._notice = None, None, None
+
+    def _React(self, t: float, available) -> list[OperatorEvent]:
+        """The reactions to the robot in the way to the target (class docstring); returns events."""
+        cfg = self.config
+        if self._hesitation is not None:
+            i, since = self._hesitation
+            if self._Near(i):
+                self._clear_at = None
+                if t - since < cfg.hesitation_max_s:
+                    return []
+                return self._Switch(t, i, available)  # waited long enough: another one
+            if self._clear_at is None:
+                self._clear_at = t + self._ReactionTime()
+            if t < self._clear_at:
+                return []
+            self._EndHesitation(t)
+            out = self._Interrupt(t)
+            e = OperatorEvent(t, "resume", i)
+            self.events.append(e)
+            self._plan_cycle(t, available, prefer=i)
+            return out + [e]
+        i = self._target
+        gripping = any(e.kind == "grip" and e.time <= t for e in self._pending)
+        if i is None or self._gripped or gripping or self.phase_at(t) not in ("walk", "reach"):
+            self._notice = None
+            return []
+        if self._notice is None or self._notice[1] != i:
+            self._notice = (t + self._ReactionTime(), i) if self._Near(i) else None
+            return []
+        if t < self._notice[0]:
+            return []
+        self._notice = None
+        if not self._Near(i):  # gone by the time the operator reacts
+            return []
+        if self._Switches():
+            return self._Switch(t, i, available)
+        return self._Hesitate(t, i)
+
+    def _Switch(self, t: float, i: int, available) -> list[OperatorEvent]:
+        self._EndHesitation(t)
+        out = self._Interrupt(t)
+        e = OperatorEvent(t, "switch", i)
+        self.events.append(e)
+        self.switches += 1
+        self._plan_cycle(t, available)  # i is blocked: it is left out
+        return out + [e]
+
+    def _Hesitate(self, t: float, i: int) -> list[OperatorEvent]:
+        """Stops where it is (body and hand brought to rest) and waits for mushroom i."""
+        out = self._Interrupt(t)
+        x, v, a, arm_right, rest = self._state(t)
+        b = _Builder(t, x, v, a, arm_right, rest, self._step_length, self._Feet(x, self.pose(t)))
+        T = 0.25 / self.config.speed
+        end = {k: x[_CHANNELS[k]] + 0.5 * T * v[_CHANNELS[k]] for k in ("root", "yaw", "trunk", "hand", "hdir")}
+        b.add("hesitate", T, i, end=end)
+        b.add("hesitate", self.config.hesitation_max_s + self.config.idle_s, i)
+        reach_start = self.body.reach_start_time
+        self._commit(b, i, reach_start if reach_start is not None and reach_start <= t else None)
+        self._hesitation, self._clear_at = (i, t), None
+        e = OperatorEvent(t, "hesitate", i)
+        self.events.append(e)
+        return out + [e]
+
+    def _BackOff(self, root: np.ndarray, pose: np.ndarray) -> Optional[np.ndarray]:
+        """Where to step to [2] when a robot point is within `hesitation_distance` of the upper
+        body of `pose` [21, 3] (a step of BACK_OFF_M away from it, back from the shelf and
+        along it within the walking range), or None when none is that near."""
+        if self._robot is None:
+            return None
+        body = pose[_BODY_JOINTS]
+        d = np.linalg.norm(body[:, None, :] - self._robot[None, :, :], axis=-1)
+        if d.min() >= self.config.hesitation_distance:
+            return None
+        k = np.unravel_index(np.argmin(d), d.shape)[1]
+        away = pose[_J["chest"], :2] - self._robot[k, :2]  # from the nearest robot point to the trunk
+        away = away / max(np.linalg.norm(away), 1e-9) + np.array([0.0, -0.5])  # and back from the shelf
+        step = root + BACK_OFF_M * away / np.linalg.norm(away)
+        lo, hi = self.config.walk_x_range
+        step = np.array([np.clip(step[0], lo, hi), np.clip(step[1], self.config.stand_y - BACK_OFF_M, root[1])])
+        return step if np.linalg.norm(step - root) > 0.03 else None
+
+    def _Feet(self, x: np.ndarray, pose: np.ndarray) -> list:
+        """Where the feet of `pose` [21, 3] are relative to the hips, in B at motion state x
+        (non-zero when re-planning mid-step)."""
+        c, s = np.cos(x[_YAW]), np.sin(x[_YAW])
+        R2 = np.array([[c, s], [-s, c]])
+        return [
+            np.append(R2 @ (pose[_J[f"{k}_ankle"], :2] - pose[_J[f"{k}_hip"], :2]),
+                      pose[_J[f"{k}_ankle"], 2] - self.anthropometry.ankle_height)
+            for k in ("l", "r")
+        ]  # fmt: skip
+
+
+class _CyclePlanner:
+    """The next pick cycle of the operator (`PickingOperator`, "Choice" and the motion):
+    the choice, where to stand, the walk, reach, grip, pull-off, carry and drop, as plan
+    segments. A part of `PickingOperator`, on its plan and state."""
+
+    def _jit(self, T):
+        return T * float(np.exp(self.config.timing_jitter * self._rng.standard_normal()))
+
+    def _fitts(self, D):
+        cfg = self.config
+        return (cfg.fitts_a + cfg.fitts_b * np.log2(1.0 + D / cfg.fitts_width)) / cfg.speed
+
+    def _move_time(self, move, yaw, dyaw=0.0):
+        """Duration [s] of a walk `move` [2] from heading yaw, turning by dyaw [rad]."""
+        cfg = self.config
+        n, _ = _n_steps(move, yaw, self._step_length)
+        dist = float(np.linalg.norm(move))
+        T = max(0.4, 0.4 * (n + 1) if n else 0.0, 1.875 * dist / cfg.walking_speed, 1.875 * abs(dyaw) / cfg.turn_rate)
+        return T / cfg.speed
+
+    def _grip_geometry(self, i, root, yaw, arm_right):
+        """Grip point, hand direction, outward stipe direction and pre-grip point in B."""
+        g = _ToBodyFrame(self.targets[i], root, yaw)
+        a = _ToBodyFrame(self.approach_dirs[i], root, yaw, direction=True)
+        z = np.zeros(1)
+        *_, sl, sr = self.body.trunk(z, z, z, self.body.z_pelvis)
+        # Fingers wrap the stipe pointing mostly down, square to the stipe, tilted along the reach.
+        f = _unit(g - (sr if arm_right else sl)[0], np.array([1.0, 0.0, 0.0]))
+        down = np.array([0.0, 0.0, -1.0])
+        hd = 0.8 * _unit(down - np.dot(down, a) * a, -a) + 0.2 * _unit(f - np.dot(f, a) * a, down)
+        hd = _unit(hd - np.dot(hd, a) * a, down)
+        pre = g + self.config.pregrip_distance * _unit(a - hd, a)
+        return g, hd, a, pre
+
+    def _stand_for(self, i, arm_right, root_now):
+        """(stand xy [2], posture [3]) for picking mushroom i with the given arm, or None."""
+        cfg = self.config
+        yaw = cfg.facing_yaw
+        sign = -1.0 if arm_right else 1.0
+        off_W = _rot(2, np.array(yaw)) @ np.array([0.0, sign * 0.5 * self.anthropometry.shoulder_width, 0.0])
+        ideal_x = self.targets[i, 0] - 0.7 * off_W[0]
+        lo, hi = cfg.walk_x_range
+        options = []
+        if abs(ideal_x - root_now[0]) < cfg.step_tolerance and abs(root_now[1] - cfg.stand_y) < 0.05:
+            options.append(np.array(root_now, dtype=float))
+        options.append(np.array([np.clip(ideal_x, lo, hi), cfg.stand_y]))
+        for stand in options:
+            g, hd, _, _ = self._grip_geometry(i, stand, yaw, arm_right)
+            posture = self.body.solve_posture(g, hd, arm_right)
+            if posture is not None:
+                return stand, posture
+        return None
+
+    def _choose(self, available, root_now, hand_W, arm_fixed, prefer=None):
+        cfg = self.config
+        arms = [arm_fixed] if arm_fixed is not None else (
+            [True, False] if cfg.handedness == "both" else [cfg.handedness == "right"])  # fmt: skip
+        available = np.asarray(available, dtype=bool).copy()
+        if self._robot is not None:  # not where the robot is in the way
+            available &= ~self._Blocked(hand_W)
+        if prefer is not None and available[prefer]:  # resuming: the same mushroom, if it can
+            only = np.zeros_like(available)
+            only[prefer] = True
+            best = self._choose(only, root_now, hand_W, arm_fixed)
+            if best is not None:
+                return best
+        best, best_cost = None, np.inf
+        for i in np.nonzero(available)[0]:
+            for arm_right in arms:
+                plan = self._stand_for(int(i), arm_right, root_now)
+                if plan is None:
+                    continue
+                stand, _ = plan
+                cost = np.linalg.norm(stand - root_now) + 0.5 * np.linalg.norm(self.targets[i] - hand_W)
+                cost += cfg.choice_temperature * self._rng.gumbel()
+                if cost < best_cost:
+                    best, best_cost = (int(i), arm_right), cost
+        return best
+
+    def _plan_cycle(self, t, available, prefer=None):
+        cfg = self.config
+        self._n_plans += 1
+        self._rng = np.random.default_rng((self._seed, self._n_plans))
+        x, v, a, arm_right, rest = self._state(t)
+        root_now = x[_ROOT].copy()
+        pose = self.pose(t)
+        hand_W = pose[_J["r_hand" if arm_right else "l_hand"]]
+        foot0 = self._Feet(x, pose)
+        choice = self._choose(available, root_now, hand_W, None if rest else arm_right, prefer)
+        b = _Builder(t, x, v, a, arm_right, rest, self._step_length, foot0)
+        if choice is None:  # nothing to pick: stand (lowering a raised hand) and look again
+            end, T = {"yaw": x[_YAW]}, cfg.idle_s
+            away = self._BackOff(root_now, pose)
+            if away is not None:  # the robot beside it: a step away first
+                end["root"] = away
+                T = max(T, self._move_time(away - root_now, x[_YAW]))
+            if not rest:
+                hB, dB = self.body.rest_hand_B(arm_right)
+                end.update(hand=hB, hdir=dB, trunk=np.zeros(3))
+                T = max(T, self._fitts(np.linalg.norm(hB - x[_HAND])))
+            b.add("idle", T, None, end=end)
+            if not rest:
+                b.add("idle", 1e-3, None, rest=True)
+            self._commit(b, None)
+            return
+        i, arm_right = choice
+        stand, _ = self._stand_for(i, arm_right, root_now)
+        jitter = cfg.position_jitter * self._rng.standard_normal(2)
+        if self._stand_for_xy(i, arm_right, stand + jitter) is not None:
+            stand = stand + jitter
+        posture = self._stand_for_xy(i, arm_right, stand)
+        yaw = cfg.facing_yaw + 2 * np.pi * np.round((x[_YAW] - cfg.facing_yaw) / (2 * np.pi))
+        g, hd, ap, pre = self._grip_geometry(i, stand, yaw, arm_right)
+        b.arm_right = arm_right
+        # Walk to the stand (a raised hand goes back to hanging meanwhile); with no walk the
+        # reach continues smoothly from the current motion (re-targeting mid-reach).
+        dist = float(np.linalg.norm(stand - root_now))
+        if dist > 1e-3 or abs(yaw - x[_YAW]) > 1e-3:
+            end = {"root": stand, "yaw": yaw, "trunk": np.zeros(3)}
+            T = self._move_time(stand - root_now, x[_YAW], yaw - x[_YAW])
+            if not rest:
+                hB, dB = self.body.rest_hand_B(arm_right)
+                end["hand"], end["hdir"] = hB, dB
+                T = max(T, self._fitts(np.linalg.norm(hB - x[_HAND])))
+            b.add("walk", self._jit(T), i, end=end)
+        if b.rest:  # the hand starts from its hanging pose
+            hB, dB = self.body.rest_hand_B(arm_right)
+            b.x[_HAND], b.x[_HDIR] = hB, dB
+            b.v[_HAND] = b.a[_HAND] = b.v[_HDIR] = b.a[_HDIR] = 0.0
+        # reach: minimum-jerk to the pre-grip point, then on to the grip point
+        b.event("reach_start", i)
+        reach_start = b.t
+        D1 = float(np.linalg.norm(pre - b.x[_HAND]))
+        T1 = self._jit(self._fitts(D1))
+        T2 = self._jit(self._fitts(cfg.pregrip_distance))
+        v_via = 0.8 * (g - pre) / T2
+        perp = self._rng.standard_normal(3)
+        u = _unit(pre - b.x[_HAND], np.array([1.0, 0.0, 0.0]))
+        perp = perp - np.dot(perp, u) * u + np.array([0.0, 0.0, 0.5])
+        bump = cfg.path_jitter * D1 * perp / max(np.linalg.norm(perp), 1e-9) if D1 > 1e-3 else None
+        mocap = None
+        lib = cfg.reach_library
+        if lib is not None and len(lib) and D1 > 1e-3:
+            k = int(self._rng.integers(len(lib)))
+            T1 = float(np.clip(lib.durations[k] / cfg.speed, 0.7 * T1, 1.5 * T1))
+            mocap, bump = (k, D1 * ChordFrame(pre - b.x[_HAND], np.array([0.0, 0.0, 1.0]))), None
+        b.add("reach", T1, i, end={"hand": pre, "hdir": hd, "trunk": posture}, v1={"hand": v_via},
+              bump=bump, rest=False, mocap=mocap)  # fmt: skip
+        b.add("reach", T2, i, end={"hand": g})
+        b.event("grip", i)
+        b.add("grip", max(self._jit(cfg.grip_dwell_s), 1e-3), i)
+        # twist about the stipe, then pull back along it
+        ang = cfg.twist_angle * (1 if self._rng.random() < 0.5 else -1)
+        c, s = np.cos(ang), np.sin(ang)
+        hd_tw = hd * c + np.cross(ap, hd) * s + ap * np.dot(ap, hd) * (1 - c)
+        b.add("twist", self._jit(cfg.twist_s / cfg.speed), i, end={"hdir": hd_tw})
+        if cfg.pull_distance > 0:
+            b.add("twist", self._jit(self._fitts(cfg.pull_distance)), i, end={"hand": g + ap * cfg.pull_distance})
+        b.event("detach", i)
+        # carry to the crate, release, return facing the shelf
+        crate_stand, crate_yaw, drop_B, drop_dir, drop_posture = self._plan_drop(arm_right)
+        crate_yaw = crate_yaw + 2 * np.pi * np.round((yaw - crate_yaw) / (2 * np.pi))
+        hand_now_W = _FromBodyFrame(b.x[_HAND], stand, yaw)
+        drop_W = _FromBodyFrame(drop_B, crate_stand, crate_yaw)
+        T = max(self._move_time(crate_stand - stand, yaw, crate_yaw - yaw),
+                self._fitts(np.linalg.norm(drop_W - hand_now_W)))  # fmt: skip
+        b.add("carry", self._jit(T), i, end={"root": crate_stand, "yaw": crate_yaw,
+                                             "hand": drop_B, "hdir": drop_dir, "trunk": drop_posture})  # fmt: skip
+        b.event("place", i)
+        b.add("place", max(self._jit(cfg.place_dwell_s), 1e-3), None)
+        hB, dB = self.body.rest_hand_B(arm_right)
+        back_yaw = cfg.facing_yaw + 2 * np.pi * np.round((crate_yaw - cfg.facing_yaw) / (2 * np.pi))
+        T = max(self._move_time(np.zeros(2), crate_yaw, back_yaw - crate_yaw), self._fitts(np.linalg.norm(hB - drop_B)))
+        b.add("return", self._jit(T), None, end={"yaw": back_yaw, "trunk": np.zeros(3), "hand": hB, "hdir": dB})
+        b.add("return", 1e-3, None, rest=True)
+        self._commit(b, i, reach_start)
+
+    def _stand_for_xy(self, i, arm_right, stand):
+        g, hd, _, _ = self._grip_geometry(i, stand, self.config.facing_yaw, arm_right)
+        return self.body.solve_posture(g, hd, arm_right)
+
+    def _plan_drop(self, arm_right):
+        """Crate stand [2], heading, drop hand point and direction in B, trunk posture."""
+        cfg = self.config
+        crate = np.asarray(cfg.crate_position)
+        stand = crate[:2] + np.array([cfg.crate_stand_offset, 0.0]) + cfg.position_jitter * self._rng.standard_normal(2)
+        to = crate[:2] - stand
+        yaw = float(np.arctan2(to[1], to[0]))
+        drop_dir = np.array([0.3, 0.0, -1.0]) / np.hypot(0.3, 1.0)
+        xy = crate[:2] + cfg.position_jitter * self._rng.standard_normal(2)
+        candidates = [(h, f) for h in np.linspace(cfg.drop_height, cfg.drop_height + 0.4, 5) for f in (0.0, 0.3, 0.6)]
+        for h, f in candidates:
+            p_W = np.array([*(xy + f * (stand - xy)), crate[2] + h])
+            p_B = _ToBodyFrame(p_W, stand, yaw)
+            posture = self.body.solve_posture(p_B, drop_dir, arm_right)
+            if posture is not None:
+                return stand, yaw, p_B, drop_dir, posture
+        p_B = _ToBodyFrame(np.array([*xy, crate[2] + cfg.drop_height + 0.4]), stand, yaw)
+        return stand, yaw, p_B, drop_dir, np.array([cfg.lean_max, 0.0, 0.0])
+
+    def _commit(self, b: _Builder, target, reach_start=None):
+        self._segments = [s for s in self._segments if s.t1 > s.t0 or s is self._segments[-1]]
+        self._segments += b.segments
+        self._tl = _Timeline(self._segments)
+        self._pending = list(b.events)
+        self._target = target
+        self._gripped = False
+        self.body.reach_start_time = reach_start
+
+
+class PickingOperator(_NearRobot, _CyclePlanner):
     """A picking operator advanced by the simulator (or offline) through `update`.
 
     Choice: at the end of each cycle the operator picks, among the available mushrooms it can
@@ -669,142 +1020,6 @@ class PickingOperator:
         self._prune()
         return out
 
-    # ----- internals: near the robot -----
-    def _Interrupt(self, t) -> list[OperatorEvent]:
-        """Cuts the plan at t, keeping the reach starts already passed (returned, recorded)."""
-        keep = [e for e in self._pending if e.kind == "reach_start" and e.time <= t]
-        self.events += keep
-        self._pending = []
-        self._truncate(t)
-        return keep
-
-    def _ReactionTime(self) -> float:
-        cfg = self.config
-        self._n_reactions += 1
-        rng = np.random.default_rng((self._seed, 1, self._n_reactions))
-        rt = cfg.reaction_time_s * float(np.exp(cfg.reaction_time_sigma * rng.standard_normal()))
-        return float(np.clip(rt, *REACTION_TIME_BOUNDS_S))
-
-    def _Switches(self) -> bool:
-        rng = np.random.default_rng((self._seed, 2, self._n_reactions))
-        return bool(rng.random() < self.config.switch_probability)
-
-    def _Blocked(self, hand: np.ndarray) -> np.ndarray:
-        """[N] bool: a robot point within `hesitation_distance` of the segment from `hand` [3]
-        to each mushroom's grip point."""
-        ab = self.targets - hand  # [N, 3]
-        ap = self._robot - hand  # [K, 3]
-        s = np.clip((ab @ ap.T) / np.maximum(np.sum(ab * ab, axis=1), 1e-12)[:, None], 0.0, 1.0)  # [N, K]
-        d = np.linalg.norm(ap[None, :, :] - s[..., None] * ab[:, None, :], axis=-1)  # [N, K]
-        return d.min(axis=1) < self.config.hesitation_distance
-
-    def _Near(self, i: int) -> bool:
-        """Whether the target i is blocked (class docstring): the way from the hand to it, or the
-        operator's own planned motion over the look-ahead."""
-        if self._Blocked(self._hand)[i]:
-            return True
-        poses = self.poses(self._t_now + np.asarray(LOOKAHEAD_S))
-        body = np.concatenate([poses[:, _BODY_JOINTS].reshape(-1, 3),
-                               0.5 * (poses[:, [a for a, _ in _ARM_BONES]] + poses[:, [b for _, b in _ARM_BONES]]).reshape(-1, 3)])  # fmt: skip
-        d = np.linalg.norm(body[:, None, :] - self._robot[None, :, :], axis=-1)
-        return bool(d.min() < self.config.hesitation_distance)
-
-    def _EndHesitation(self, t: float) -> None:
-        if self._hesitation is not None:
-            self._hesitation_done_s += max(t - self._hesitation[1], 0.0)
-        self._hesitation, self._clear_at, self._notice = None, None, None
-
-    def _React(self, t: float, available) -> list[OperatorEvent]:
-        """The reactions to the robot in the way to the target (class docstring); returns events."""
-        cfg = self.config
-        if self._hesitation is not None:
-            i, since = self._hesitation
-            if self._Near(i):
-                self._clear_at = None
-                if t - since < cfg.hesitation_max_s:
-                    return []
-                return self._Switch(t, i, available)  # waited long enough: another one
-            if self._clear_at is None:
-                self._clear_at = t + self._ReactionTime()
-            if t < self._clear_at:
-                return []
-            self._EndHesitation(t)
-            out = self._Interrupt(t)
-            e = OperatorEvent(t, "resume", i)
-            self.events.append(e)
-            self._plan_cycle(t, available, prefer=i)
-            return out + [e]
-        i = self._target
-        gripping = any(e.kind == "grip" and e.time <= t for e in self._pending)
-        if i is None or self._gripped or gripping or self.phase_at(t) not in ("walk", "reach"):
-            self._notice = None
-            return []
-        if self._notice is None or self._notice[1] != i:
-            self._notice = (t + self._ReactionTime(), i) if self._Near(i) else None
-            return []
-        if t < self._notice[0]:
-            return []
-        self._notice = None
-        if not self._Near(i):  # gone by the time the operator reacts
-            return []
-        if self._Switches():
-            return self._Switch(t, i, available)
-        return self._Hesitate(t, i)
-
-    def _Switch(self, t: float, i: int, available) -> list[OperatorEvent]:
-        self._EndHesitation(t)
-        out = self._Interrupt(t)
-        e = OperatorEvent(t, "switch", i)
-        self.events.append(e)
-        self.switches += 1
-        self._plan_cycle(t, available)  # i is blocked: it is left out
-        return out + [e]
-
-    def _Hesitate(self, t: float, i: int) -> list[OperatorEvent]:
-        """Stops where it is (body and hand brought to rest) and waits for mushroom i."""
-        out = self._Interrupt(t)
-        x, v, a, arm_right, rest = self._state(t)
-        b = _Builder(t, x, v, a, arm_right, rest, self._step_length, self._Feet(x, self.pose(t)))
-        T = 0.25 / self.config.speed
-        end = {k: x[_CHANNELS[k]] + 0.5 * T * v[_CHANNELS[k]] for k in ("root", "yaw", "trunk", "hand", "hdir")}
-        b.add("hesitate", T, i, end=end)
-        b.add("hesitate", self.config.hesitation_max_s + self.config.idle_s, i)
-        reach_start = self.body.reach_start_time
-        self._commit(b, i, reach_start if reach_start is not None and reach_start <= t else None)
-        self._hesitation, self._clear_at = (i, t), None
-        e = OperatorEvent(t, "hesitate", i)
-        self.events.append(e)
-        return out + [e]
-
-    def _BackOff(self, root: np.ndarray, pose: np.ndarray) -> Optional[np.ndarray]:
-        """Where to step to [2] when a robot point is within `hesitation_distance` of the upper
-        body of `pose` [21, 3] (a step of BACK_OFF_M away from it, back from the shelf and
-        along it within the walking range), or None when none is that near."""
-        if self._robot is None:
-            return None
-        body = pose[_BODY_JOINTS]
-        d = np.linalg.norm(body[:, None, :] - self._robot[None, :, :], axis=-1)
-        if d.min() >= self.config.hesitation_distance:
-            return None
-        k = np.unravel_index(np.argmin(d), d.shape)[1]
-        away = pose[_J["chest"], :2] - self._robot[k, :2]  # from the nearest robot point to the trunk
-        away = away / max(np.linalg.norm(away), 1e-9) + np.array([0.0, -0.5])  # and back from the shelf
-        step = root + BACK_OFF_M * away / np.linalg.norm(away)
-        lo, hi = self.config.walk_x_range
-        step = np.array([np.clip(step[0], lo, hi), np.clip(step[1], self.config.stand_y - BACK_OFF_M, root[1])])
-        return step if np.linalg.norm(step - root) > 0.03 else None
-
-    def _Feet(self, x: np.ndarray, pose: np.ndarray) -> list:
-        """Where the feet of `pose` [21, 3] are relative to the hips, in B at motion state x
-        (non-zero when re-planning mid-step)."""
-        c, s = np.cos(x[_YAW]), np.sin(x[_YAW])
-        R2 = np.array([[c, s], [-s, c]])
-        return [
-            np.append(R2 @ (pose[_J[f"{k}_ankle"], :2] - pose[_J[f"{k}_hip"], :2]),
-                      pose[_J[f"{k}_ankle"], 2] - self.anthropometry.ankle_height)
-            for k in ("l", "r")
-        ]  # fmt: skip
-
     # ----- internals: evaluation -----
     def _state(self, t):
         x, v, a, idx = self._tl.eval(np.array([t]), lib=self.config.reach_library)
@@ -831,211 +1046,6 @@ class PickingOperator:
             self._gripped, self._holding = True, e.mushroom_id
         elif e.kind == "place":
             self._holding, self._target = None, None
-
-    # ----- internals: planning -----
-    def _jit(self, T):
-        return T * float(np.exp(self.config.timing_jitter * self._rng.standard_normal()))
-
-    def _fitts(self, D):
-        cfg = self.config
-        return (cfg.fitts_a + cfg.fitts_b * np.log2(1.0 + D / cfg.fitts_width)) / cfg.speed
-
-    def _move_time(self, move, yaw, dyaw=0.0):
-        """Duration [s] of a walk `move` [2] from heading yaw, turning by dyaw [rad]."""
-        cfg = self.config
-        n, _ = _n_steps(move, yaw, self._step_length)
-        dist = float(np.linalg.norm(move))
-        T = max(0.4, 0.4 * (n + 1) if n else 0.0, 1.875 * dist / cfg.walking_speed, 1.875 * abs(dyaw) / cfg.turn_rate)
-        return T / cfg.speed
-
-    def _grip_geometry(self, i, root, yaw, arm_right):
-        """Grip point, hand direction, outward stipe direction and pre-grip point in B."""
-        g = _ToBodyFrame(self.targets[i], root, yaw)
-        a = _ToBodyFrame(self.approach_dirs[i], root, yaw, direction=True)
-        z = np.zeros(1)
-        *_, sl, sr = self.body.trunk(z, z, z, self.body.z_pelvis)
-        # Fingers wrap the stipe pointing mostly down, square to the stipe, tilted along the reach.
-        f = _unit(g - (sr if arm_right else sl)[0], np.array([1.0, 0.0, 0.0]))
-        down = np.array([0.0, 0.0, -1.0])
-        hd = 0.8 * _unit(down - np.dot(down, a) * a, -a) + 0.2 * _unit(f - np.dot(f, a) * a, down)
-        hd = _unit(hd - np.dot(hd, a) * a, down)
-        pre = g + self.config.pregrip_distance * _unit(a - hd, a)
-        return g, hd, a, pre
-
-    def _stand_for(self, i, arm_right, root_now):
-        """(stand xy [2], posture [3]) for picking mushroom i with the given arm, or None."""
-        cfg = self.config
-        yaw = cfg.facing_yaw
-        sign = -1.0 if arm_right else 1.0
-        off_W = _rot(2, np.array(yaw)) @ np.array([0.0, sign * 0.5 * self.anthropometry.shoulder_width, 0.0])
-        ideal_x = self.targets[i, 0] - 0.7 * off_W[0]
-        lo, hi = cfg.walk_x_range
-        options = []
-        if abs(ideal_x - root_now[0]) < cfg.step_tolerance and abs(root_now[1] - cfg.stand_y) < 0.05:
-            options.append(np.array(root_now, dtype=float))
-        options.append(np.array([np.clip(ideal_x, lo, hi), cfg.stand_y]))
-        for stand in options:
-            g, hd, _, _ = self._grip_geometry(i, stand, yaw, arm_right)
-            posture = self.body.solve_posture(g, hd, arm_right)
-            if posture is not None:
-                return stand, posture
-        return None
-
-    def _choose(self, available, root_now, hand_W, arm_fixed, prefer=None):
-        cfg = self.config
-        arms = [arm_fixed] if arm_fixed is not None else (
-            [True, False] if cfg.handedness == "both" else [cfg.handedness == "right"])  # fmt: skip
-        available = np.asarray(available, dtype=bool).copy()
-        if self._robot is not None:  # not where the robot is in the way
-            available &= ~self._Blocked(hand_W)
-        if prefer is not None and available[prefer]:  # resuming: the same mushroom, if it can
-            only = np.zeros_like(available)
-            only[prefer] = True
-            best = self._choose(only, root_now, hand_W, arm_fixed)
-            if best is not None:
-                return best
-        best, best_cost = None, np.inf
-        for i in np.nonzero(available)[0]:
-            for arm_right in arms:
-                plan = self._stand_for(int(i), arm_right, root_now)
-                if plan is None:
-                    continue
-                stand, _ = plan
-                cost = np.linalg.norm(stand - root_now) + 0.5 * np.linalg.norm(self.targets[i] - hand_W)
-                cost += cfg.choice_temperature * self._rng.gumbel()
-                if cost < best_cost:
-                    best, best_cost = (int(i), arm_right), cost
-        return best
-
-    def _plan_cycle(self, t, available, prefer=None):
-        cfg = self.config
-        self._n_plans += 1
-        self._rng = np.random.default_rng((self._seed, self._n_plans))
-        x, v, a, arm_right, rest = self._state(t)
-        root_now = x[_ROOT].copy()
-        pose = self.pose(t)
-        hand_W = pose[_J["r_hand" if arm_right else "l_hand"]]
-        foot0 = self._Feet(x, pose)
-        choice = self._choose(available, root_now, hand_W, None if rest else arm_right, prefer)
-        b = _Builder(t, x, v, a, arm_right, rest, self._step_length, foot0)
-        if choice is None:  # nothing to pick: stand (lowering a raised hand) and look again
-            end, T = {"yaw": x[_YAW]}, cfg.idle_s
-            away = self._BackOff(root_now, pose)
-            if away is not None:  # the robot beside it: a step away first
-                end["root"] = away
-                T = max(T, self._move_time(away - root_now, x[_YAW]))
-            if not rest:
-                hB, dB = self.body.rest_hand_B(arm_right)
-                end.update(hand=hB, hdir=dB, trunk=np.zeros(3))
-                T = max(T, self._fitts(np.linalg.norm(hB - x[_HAND])))
-            b.add("idle", T, None, end=end)
-            if not rest:
-                b.add("idle", 1e-3, None, rest=True)
-            self._commit(b, None)
-            return
-        i, arm_right = choice
-        stand, _ = self._stand_for(i, arm_right, root_now)
-        jitter = cfg.position_jitter * self._rng.standard_normal(2)
-        if self._stand_for_xy(i, arm_right, stand + jitter) is not None:
-            stand = stand + jitter
-        posture = self._stand_for_xy(i, arm_right, stand)
-        yaw = cfg.facing_yaw + 2 * np.pi * np.round((x[_YAW] - cfg.facing_yaw) / (2 * np.pi))
-        g, hd, ap, pre = self._grip_geometry(i, stand, yaw, arm_right)
-        b.arm_right = arm_right
-        # Walk to the stand (a raised hand goes back to hanging meanwhile); with no walk the
-        # reach continues smoothly from the current motion (re-targeting mid-reach).
-        dist = float(np.linalg.norm(stand - root_now))
-        if dist > 1e-3 or abs(yaw - x[_YAW]) > 1e-3:
-            end = {"root": stand, "yaw": yaw, "trunk": np.zeros(3)}
-            T = self._move_time(stand - root_now, x[_YAW], yaw - x[_YAW])
-            if not rest:
-                hB, dB = self.body.rest_hand_B(arm_right)
-                end["hand"], end["hdir"] = hB, dB
-                T = max(T, self._fitts(np.linalg.norm(hB - x[_HAND])))
-            b.add("walk", self._jit(T), i, end=end)
-        if b.rest:  # the hand starts from its hanging pose
-            hB, dB = self.body.rest_hand_B(arm_right)
-            b.x[_HAND], b.x[_HDIR] = hB, dB
-            b.v[_HAND] = b.a[_HAND] = b.v[_HDIR] = b.a[_HDIR] = 0.0
-        # reach: minimum-jerk to the pre-grip point, then on to the grip point
-        b.event("reach_start", i)
-        reach_start = b.t
-        D1 = float(np.linalg.norm(pre - b.x[_HAND]))
-        T1 = self._jit(self._fitts(D1))
-        T2 = self._jit(self._fitts(cfg.pregrip_distance))
-        v_via = 0.8 * (g - pre) / T2
-        perp = self._rng.standard_normal(3)
-        u = _unit(pre - b.x[_HAND], np.array([1.0, 0.0, 0.0]))
-        perp = perp - np.dot(perp, u) * u + np.array([0.0, 0.0, 0.5])
-        bump = cfg.path_jitter * D1 * perp / max(np.linalg.norm(perp), 1e-9) if D1 > 1e-3 else None
-        mocap = None
-        lib = cfg.reach_library
-        if lib is not None and len(lib) and D1 > 1e-3:
-            k = int(self._rng.integers(len(lib)))
-            T1 = float(np.clip(lib.durations[k] / cfg.speed, 0.7 * T1, 1.5 * T1))
-            mocap, bump = (k, D1 * ChordFrame(pre - b.x[_HAND], np.array([0.0, 0.0, 1.0]))), None
-        b.add("reach", T1, i, end={"hand": pre, "hdir": hd, "trunk": posture}, v1={"hand": v_via},
-              bump=bump, rest=False, mocap=mocap)  # fmt: skip
-        b.add("reach", T2, i, end={"hand": g})
-        b.event("grip", i)
-        b.add("grip", max(self._jit(cfg.grip_dwell_s), 1e-3), i)
-        # twist about the stipe, then pull back along it
-        ang = cfg.twist_angle * (1 if self._rng.random() < 0.5 else -1)
-        c, s = np.cos(ang), np.sin(ang)
-        hd_tw = hd * c + np.cross(ap, hd) * s + ap * np.dot(ap, hd) * (1 - c)
-        b.add("twist", self._jit(cfg.twist_s / cfg.speed), i, end={"hdir": hd_tw})
-        if cfg.pull_distance > 0:
-            b.add("twist", self._jit(self._fitts(cfg.pull_distance)), i, end={"hand": g + ap * cfg.pull_distance})
-        b.event("detach", i)
-        # carry to the crate, release, return facing the shelf
-        crate_stand, crate_yaw, drop_B, drop_dir, drop_posture = self._plan_drop(arm_right)
-        crate_yaw = crate_yaw + 2 * np.pi * np.round((yaw - crate_yaw) / (2 * np.pi))
-        hand_now_W = _FromBodyFrame(b.x[_HAND], stand, yaw)
-        drop_W = _FromBodyFrame(drop_B, crate_stand, crate_yaw)
-        T = max(self._move_time(crate_stand - stand, yaw, crate_yaw - yaw),
-                self._fitts(np.linalg.norm(drop_W - hand_now_W)))  # fmt: skip
-        b.add("carry", self._jit(T), i, end={"root": crate_stand, "yaw": crate_yaw,
-                                             "hand": drop_B, "hdir": drop_dir, "trunk": drop_posture})  # fmt: skip
-        b.event("place", i)
-        b.add("place", max(self._jit(cfg.place_dwell_s), 1e-3), None)
-        hB, dB = self.body.rest_hand_B(arm_right)
-        back_yaw = cfg.facing_yaw + 2 * np.pi * np.round((crate_yaw - cfg.facing_yaw) / (2 * np.pi))
-        T = max(self._move_time(np.zeros(2), crate_yaw, back_yaw - crate_yaw), self._fitts(np.linalg.norm(hB - drop_B)))
-        b.add("return", self._jit(T), None, end={"yaw": back_yaw, "trunk": np.zeros(3), "hand": hB, "hdir": dB})
-        b.add("return", 1e-3, None, rest=True)
-        self._commit(b, i, reach_start)
-
-    def _stand_for_xy(self, i, arm_right, stand):
-        g, hd, _, _ = self._grip_geometry(i, stand, self.config.facing_yaw, arm_right)
-        return self.body.solve_posture(g, hd, arm_right)
-
-    def _plan_drop(self, arm_right):
-        """Crate stand [2], heading, drop hand point and direction in B, trunk posture."""
-        cfg = self.config
-        crate = np.asarray(cfg.crate_position)
-        stand = crate[:2] + np.array([cfg.crate_stand_offset, 0.0]) + cfg.position_jitter * self._rng.standard_normal(2)
-        to = crate[:2] - stand
-        yaw = float(np.arctan2(to[1], to[0]))
-        drop_dir = np.array([0.3, 0.0, -1.0]) / np.hypot(0.3, 1.0)
-        xy = crate[:2] + cfg.position_jitter * self._rng.standard_normal(2)
-        candidates = [(h, f) for h in np.linspace(cfg.drop_height, cfg.drop_height + 0.4, 5) for f in (0.0, 0.3, 0.6)]
-        for h, f in candidates:
-            p_W = np.array([*(xy + f * (stand - xy)), crate[2] + h])
-            p_B = _ToBodyFrame(p_W, stand, yaw)
-            posture = self.body.solve_posture(p_B, drop_dir, arm_right)
-            if posture is not None:
-                return stand, yaw, p_B, drop_dir, posture
-        p_B = _ToBodyFrame(np.array([*xy, crate[2] + cfg.drop_height + 0.4]), stand, yaw)
-        return stand, yaw, p_B, drop_dir, np.array([cfg.lean_max, 0.0, 0.0])
-
-    def _commit(self, b: _Builder, target, reach_start=None):
-        self._segments = [s for s in self._segments if s.t1 > s.t0 or s is self._segments[-1]]
-        self._segments += b.segments
-        self._tl = _Timeline(self._segments)
-        self._pending = list(b.events)
-        self._target = target
-        self._gripped = False
-        self.body.reach_start_time = reach_start
 
     def copy(self) -> "PickingOperator":
         """An independent copy (plan, events and random state)."""

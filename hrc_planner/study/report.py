@@ -42,7 +42,7 @@ REPORT_METRICS: tuple[tuple[str, str, str], ...] = (
 )
 BASELINE_POLICY = "reactive"
 # Metrics of the paired comparison: the table's, the robot's own cycle, the response measures
-# (hrc_planner/study/delays.py) and those of the shared-shelf collaboration.
+# (hrc_planner/sim/delays.py) and those of the shared-shelf collaboration.
 PAIRED_METRICS: tuple[str, ...] = tuple(m for m, _, _ in REPORT_METRICS) + (
     "cycle_time_s", "single_cycle_s", "response_rate",
     "conflicts", "robot_retreats", "operator_hesitation_s", "co_picks", "handovers",

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from hrc_planner.study.delays import FreeIntervals, Pick, Preconfigured, Reach, ResponseDelays
+from hrc_planner.sim.delays import FreeIntervals, Pick, Preconfigured, Reach, ResponseDelays
 
 FREE = [(0.0, 3.0), (8.0, 12.0), (20.0, 60.0)]
 ARRIVALS = [Preconfigured(3.0, 1), Preconfigured(12.0, 2), Preconfigured(25.0, 5), Preconfigured(27.0, 3)]
