@@ -31,21 +31,23 @@ import time
 
 import numpy as np
 
-from hrc_planner.control.trials import RunSqueeze, RunTrial, SampleTrialMushrooms, SweepGripLimit, TrialConfig
+from hrc_planner.control.trials import RunSqueeze, SampleTrialMushrooms, SweepGripLimit, TrialConfig
 
 SQUEEZE_COMMANDS_N = (8.0, 15.0, 25.0)
 SWEEP_LIMITS_N = (6.0, 12.0, 20.0, 30.0)
 
 
-def Figures(step: float, specs, seed: int) -> dict:
+def Figures(step: float, specs) -> dict:
     t0 = time.perf_counter()
     base = TrialConfig(time_step=step, check_period=max(0.01, step))
     squeeze = []
     for command in SQUEEZE_COMMANDS_N:
         _, force = RunSqueeze(dc.replace(base, grip_force_n=command), specs[0], duration=0.45)
         squeeze.append(float(np.mean(force[-10:])))
-    trials = [RunTrial(base, s) for s in specs]
-    points = SweepGripLimit(SWEEP_LIMITS_N, [base.pad_modulus_pa], specs, base)
+    # The default trials (squeeze at the gripper's limit) are the sweep's point at that limit.
+    limits = sorted(set(SWEEP_LIMITS_N) | {base.grip_force_limit_n})
+    points = SweepGripLimit(limits, [base.pad_modulus_pa], specs, base)
+    trials = points[limits.index(base.grip_force_limit_n)].results
     return {
         "time_step": step,
         "squeeze_n": squeeze,
@@ -79,7 +81,7 @@ def main() -> None:
     args = ap.parse_args()
     steps = sorted(float(s) for s in args.steps.split(","))
     specs = SampleTrialMushrooms(args.mushrooms, seed=args.seed)
-    runs = [Figures(step, specs, args.seed) for step in steps]
+    runs = [Figures(step, specs) for step in steps]
     rows = []
     print(f"{'step [ms]':>9} {'squeeze [N]':>24} {'max rel diff':>12} {'sweep rate diff':>15} {'outcomes changed':>16} {'wall [s]':>8}")
     for run in runs:
