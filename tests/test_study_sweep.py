@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrc_planner.sim.run import InteractionDelays
 from hrc_planner.sim.scenario import ApplyPolicy, LoadScenario, ScenarioError
 from hrc_planner.study.report import MeanCI, ReportTable, WriteReport
 from hrc_planner.study.sweep import (
@@ -68,12 +67,6 @@ def test_policies_set_the_predictor_and_planner():
     assert sc.predictor.kind == "zero_velocity"
     with pytest.raises(ScenarioError, match="policy"):
         LoadScenario(scenario_text="{policy: psychic}")
-
-
-def test_interaction_delays_by_hand():
-    # reaches at 1.0, 2.5 and 9.0 s; the robot is at a pre-configured grasp at 1.75, 4.0, 6.0 s
-    assert InteractionDelays([1.0, 2.5, 9.0], [6.0, 1.75, 4.0]) == [0.75, 1.5]
-    assert InteractionDelays([1.0], []) == []
 
 
 def test_mean_ci_against_hand_values():

@@ -523,20 +523,6 @@ def Simulate(
     )
 
 
-def InteractionDelays(reach_onsets, preconfigured_at) -> list[float]:
-    """Per operator reach onset, the time until the robot is next at a pre-configured grasp
-    (onsets after the robot's last one give none) [s]: the earlier definition of the delay,
-    which counted every reach (`RunMetrics.interaction_delay_s` is now the response measure of
-    hrc_planner.sim.delays)."""
-    arrivals = np.sort(np.asarray(preconfigured_at, dtype=float))
-    out = []
-    for t0 in reach_onsets:
-        k = np.searchsorted(arrivals, t0, side="left")
-        if k < len(arrivals):
-            out.append(float(arrivals[k] - t0))
-    return out
-
-
 def WriteRunOutputs(out_dir: Path, scenario: Scenario, metrics: RunMetrics) -> None:
     """Writes the run's config (scenario) and seed beside its metrics."""
     from pydrake.common.yaml import yaml_dump_typed
