@@ -61,3 +61,60 @@ def test_weak_grip_drops_a_heavy_cap_and_strong_grip_damages_it():
     # The same strong grip with a higher threshold leaves it sound: the threshold decides.
     lenient = DamageConfig(bruise_force_n=strong * 1.5, bruise_pressure_pa=1e7)
     assert not RunTrial(TrialConfig(grip_force_limit_n=strong, damage=lenient), HEAVY_CAP).damaged
+
+
+def _OpenFinger(kp: float, kd: float, mass: float = 0.015, step: float = 2e-3, duration: float = 0.3):
+    """One prismatic finger of `mass` on a 2 ms SAP plant, told to open to 13 mm from 40 mm by
+    the gripper at (kp, kd): its positions and velocities over the last 0.1 s."""
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from hrc_planner.control.grip_controller import ForceLimitedGripper
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=step, discrete_contact_approximation="sap"), builder)
+    plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
+    joints = []
+    for i in range(2):
+        body = plant.AddRigidBody(f"finger{i}", SpatialInertia.SolidBoxWithMass(mass, 0.01, 0.01, 0.02))
+        joints.append(plant.AddJoint(PrismaticJoint(f"j{i}", plant.world_frame(), body.body_frame(), [0, 1, 0], 0.0, 0.04)))
+        plant.AddJointActuator(f"m{i}", joints[-1])
+    plant.Finalize()
+    gripper = builder.AddSystem(ForceLimitedGripper(30.0, period=step, kp=kp, kd=kd))
+    command = builder.AddSystem(ConstantVectorSource([0.0, 0.0264, 0.0]))
+    builder.Connect(command.get_output_port(), gripper.GetInputPort("command"))
+    builder.Connect(plant.get_state_output_port(), gripper.GetInputPort("finger_state"))
+    builder.Connect(gripper.GetOutputPort("finger_force"), plant.get_actuation_input_port())
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    plant.SetPositions(ctx, [0.04, 0.04])
+    q, v = [], []
+    t = 0.0
+    while t < duration - 1e-9:
+        t += step
+        sim.AdvanceTo(t)
+        if t > duration - 0.1:
+            q.append(plant.GetPositions(ctx)[0])
+            v.append(plant.GetVelocities(ctx)[0])
+    return np.array(q), np.array(v)
+
+
+def test_the_open_fingers_settle_with_the_workcell_gains_and_the_unstable_ones_are_refused():
+    from hrc_planner.control.grip_controller import ExplicitStability, ForceLimitedGripper
+    from hrc_planner.sim.scenario import ControllerConfig
+
+    ctrl = ControllerConfig()
+    q, v = _OpenFinger(ctrl.finger_kp, ctrl.finger_kd)
+    np.testing.assert_allclose(q, 0.0132, atol=1e-4)
+    assert np.abs(v).max() < 1e-3
+    # The former gains (5000 N/m, 15 N s/m) on the Panda's 15 g fingers: a + 2 b = 5.33 > 4.
+    assert ExplicitStability(5000.0, 15.0, 2e-3, 0.015) == pytest.approx(5000 * 4e-6 / 0.015 + 2 * 15 * 2e-3 / 0.015)
+    q, v = _OpenFinger(5000.0, 15.0)
+    assert np.abs(v).max() > 0.1 or np.ptp(q) > 1e-3  # it never settles
+    with pytest.raises(ValueError, match="unstable at a 2 ms step"):
+        ForceLimitedGripper(30.0, period=2e-3, kp=5000.0, kd=15.0, finger_mass=0.015)
+    ForceLimitedGripper(30.0, period=2e-3, kp=ctrl.finger_kp, kd=ctrl.finger_kd, finger_mass=0.015)

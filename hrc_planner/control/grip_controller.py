@@ -10,15 +10,28 @@ kp x closing_speed [N/s] while the finger is almost still, and the squeeze settl
 min(grip force, force_limit) with no impact overshoot. The output never exceeds that value in
 the closing direction, nor `force_limit` in either direction.
 
-The reference is discrete state, updated every `period` (the plant's time step); the gains must
-keep the explicit loop stable at that period for the finger's mass (kp period^2 / m < 1 and
-kd period / m < 1; the defaults suit 2 ms and 0.05 kg fingers).
+The reference is discrete state, updated every `period` (the plant's time step), and the PD
+force is computed from the state at the start of each plant step: an explicit loop, stable at
+that period for the finger's mass m only when a + 2 b < 4 with a = kp period^2 / m and
+b = kd period / m (the discrete loop's eigenvalues inside the unit circle). Given `finger_mass`,
+the gains are checked with a margin (a + 2 b <= 3): beyond it the open fingers oscillate (the
+Panda hand's 15 g fingers at kp 5000 N/m, kd 15 N s/m and 2 ms: a + 2 b = 5.3, +-2 mm at about
+2 m/s around the set opening, enough for an open pad to strike the stipe on the way in). The
+defaults suit 2 ms and 50 g fingers (the control trials'); the workcell sets its own
+(`controller.finger_kp`, `finger_kd`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+def ExplicitStability(kp: float, kd: float, period: float, mass: float) -> float:
+    """a + 2 b (module docstring) of the finger loop: below 4 it is stable."""
+    if not mass > 0:
+        raise ValueError(f"finger mass must be > 0, got {mass}")
+    return kp * period**2 / mass + 2.0 * kd * period / mass
 
 
 class ForceLimitedGripper(LeafSystem):
@@ -29,6 +42,7 @@ class ForceLimitedGripper(LeafSystem):
         period: reference update period [s] (the plant's time step).
         kp, kd: finger PD gains [N/m], [N s/m] (opening and closing).
         closing_speed: speed of the closing reference [m/s].
+        finger_mass: each finger's mass [kg]; given, the gains are checked for the period.
 
     Input ports:
         command: [close (0/1), opening (m), force (N)].
@@ -38,12 +52,19 @@ class ForceLimitedGripper(LeafSystem):
     """
 
     def __init__(self, force_limit: float, period: float = 2e-3, kp: float = 5000.0, kd: float = 15.0,
-                 closing_speed: float = 0.05):  # fmt: skip
+                 closing_speed: float = 0.05, finger_mass: float | None = None):  # fmt: skip
         super().__init__()
         if not force_limit > 0:
             raise ValueError(f"force_limit must be > 0, got {force_limit}")
         if not (period > 0 and closing_speed > 0 and kp > 0 and kd >= 0):
             raise ValueError("ForceLimitedGripper: period, closing_speed, kp must be > 0 and kd >= 0")
+        if finger_mass is not None:
+            margin = ExplicitStability(kp, kd, period, finger_mass)
+            if margin > 3.0:
+                raise ValueError(
+                    f"ForceLimitedGripper: kp={kp} N/m, kd={kd} N s/m are unstable at a {period * 1e3:g} ms step "
+                    f"for {finger_mass * 1e3:g} g fingers (kp h^2/m + 2 kd h/m = {margin:.2f}, must be <= 3)"
+                )  # fmt: skip
         self.force_limit, self.kp, self.kd = float(force_limit), kp, kd
         self.period, self.closing_speed = period, closing_speed
         self._command = self.DeclareVectorInputPort("command", 3)

@@ -242,8 +242,11 @@ class ControllerConfig:
     # Hard limit on the commanded finger force [N]; the grip policy sets each mushroom's
     # setpoint below it (`grip_policy:`), the planner's `grip_force_n` where it has none.
     grip_force_limit_n: float = 30.0
-    finger_kp: float = 5000.0  # finger PD gain on the (ramped) finger reference [N/m]
-    finger_kd: float = 15.0  # [N s/m]
+    # Finger PD gains on the (ramped) finger reference [N/m], [N s/m]: an explicit loop at the
+    # plant step, stable for the Panda's 15 g fingers at 2 ms (control/grip_controller.py;
+    # the station checks them for the plant's step and the fingers' mass).
+    finger_kp: float = 2000.0
+    finger_kd: float = 6.0
     closing_speed: float = 0.05  # speed of the closing reference [m/s]
     # Inverse-dynamics feed-forward of the planned arm acceleration, added to the PD torques.
     feedforward: bool = True
