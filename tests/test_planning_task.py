@@ -95,6 +95,7 @@ class FakeCore:
     q_home: np.ndarray = dataclasses.field(default_factory=lambda: Q_HOME.copy())
     q_drop: np.ndarray = dataclasses.field(default_factory=lambda: Q_DROP.copy())
     grip_forces: list = None
+    carry_forces: list = None
 
     def ReleasePose(self, st, obs, q_cmd):
         return None  # no crate: let go where the carry ends
@@ -144,6 +145,27 @@ def test_a_pick_goes_through_every_phase_with_the_preset_grip():
     assert st.mode == Mode.RELEASE and st.gripper[0] == 0.0 and st.detach_request is None
     StepTask(core, st, Obs(5.6, q, [HELD]), q)
     assert st.mode == Mode.IDLE and st.target is None and st.target_plan is None
+
+
+def test_once_the_stipe_is_off_the_grip_eases_to_the_carry_force():
+    plan = Waypoint()
+    core = FakeCore(PlannerConfig(grip_time_s=0.4), Chooses(0, plan), grip_forces=[9.0], carry_forces=[2.5])
+    q = plan.descend[-1]
+    st = PlannerState(mode=Mode.GRIP, target=0, target_plan=plan, mode_start=0.0, gripper=(1.0, 0.03, 9.0))
+    StepTask(core, st, Obs(0.45, q, [ON_BAG]), q)
+    assert st.mode == Mode.DETACH and st.gripper == (1.0, 0.03, 9.0)  # pulling: the full grip
+    StepTask(core, st, Obs(0.5, q, [ON_BAG]), q)
+    assert st.gripper[2] == 9.0  # still on its bag
+    StepTask(core, st, Obs(0.6, q, [HELD]), q)
+    assert st.mode == Mode.DETACH and st.gripper == (1.0, 0.03, 2.5)  # off: what the carry needs
+    q = Finish(st)
+    StepTask(core, st, Obs(0.9, q, [HELD]), q)
+    assert st.mode == Mode.CARRY and st.gripper == (1.0, 0.03, 2.5)
+    # Never firmer than the grip it had (a carry force above the pull's is not applied).
+    core.carry_forces = [20.0]
+    st2 = PlannerState(mode=Mode.CARRY, target=0, target_plan=plan, mode_start=0.0, gripper=(1.0, 0.03, 9.0))
+    StepTask(core, st2, Obs(1.0, q, [HELD]), q)
+    assert st2.gripper[2] == 9.0
 
 
 def test_closing_on_nothing_gives_the_target_up_and_marks_it_failed():

@@ -47,9 +47,11 @@ class GripPolicyConfig:
     Attributes:
         friction: pad-stipe Coulomb friction coefficient used for sizing (dynamic, conservative).
         safety_factor: grip force / the force friction needs (human precision grips keep
-            about 1.4-2 times the slip force; Johansson & Westling 1984). 1.6: the pull-off
-            grip (10.7 N) then keeps a 10 mm stipe under the bruising pressure with the
-            hand's pads (control/README.md), and still pulls every trial stipe off.
+            about 1.4-2 times the slip force; Johansson & Westling 1984). 1.4: the pull-off
+            grip (9.3 N) presses a 10 mm stipe, the thinnest, to 224 kPa in the pad trials and
+            to 230 kPa in the closed loop, under the 250 kPa bruising pressure (at 1.6, 10.7 N:
+            239 and 244 kPa, too little margin for the arm's motion), and still pulls every
+            trial stipe off (so does 8 N; control/README.md).
         carry_acceleration: the arm's acceleration while carrying [m/s^2].
         cut_force_n: lateral force of the operator's knife on the stipe while cutting [N].
         torsion_radius: effective radius of the pad patch's torsional friction [m] (2/3 of the
@@ -59,7 +61,7 @@ class GripPolicyConfig:
     """
 
     friction: float = 0.6
-    safety_factor: float = 1.6
+    safety_factor: float = 1.4
     carry_acceleration: float = 3.0
     cut_force_n: float = 3.0
     torsion_radius: float = 0.004

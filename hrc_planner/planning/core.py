@@ -68,6 +68,10 @@ class PlannerCore:
         mushroom_geometries: per mushroom, its geometry ids in the planning model.
         grip_forces: per mushroom, the grip-force setpoint pre-set before contact [N] (else
             `settings.grip_force_n`).
+        carry_forces: per mushroom, the grip once its stipe has come off, for the carry and the
+            lowering into the crate [N] (else the grip force is kept): the pull-off needs
+            several times the squeeze that carrying needs, and a held stipe kept at the pull's
+            squeeze is pressed harder the longer it is carried (pad pressure, control/README.md).
         crate_box: (lo, hi) [3] the robot crate's inside (floor at lo z), where a carried
             mushroom is lowered before it is let go; None: let go at the drop pose.
     Raises:
@@ -84,6 +88,7 @@ class PlannerCore:
         X_WDrop: RigidTransform,
         mushroom_geometries: Optional[Sequence] = None,
         grip_forces: Optional[Sequence[float]] = None,
+        carry_forces: Optional[Sequence[float]] = None,
         crate_box: Optional[tuple] = None,
     ):
         settings.validate("planner")
@@ -102,6 +107,10 @@ class PlannerCore:
         self.monitor = SeparationMonitor(s.separation)
         self.strategy = MakeStrategy(s.mode)
         self.grip_forces = None if grip_forces is None else [float(f) for f in grip_forces]
+        self.carry_forces = None if carry_forces is None else [float(f) for f in carry_forces]
+        for name, forces in (("grip_forces", self.grip_forces), ("carry_forces", self.carry_forces)):
+            if forces is not None and not all(np.isfinite(f) and f > 0 for f in forces):
+                raise ValueError(f"{name} must be finite and > 0, got {forces}")
         # The drop pose as given (its yaw chosen to fit the hand into the crate), else any yaw.
         q_drop, ok = model.SolveIK(X_WDrop, self.q_home, angle_tolerance=0.1)
         if not ok:

@@ -46,7 +46,7 @@ class PlannerSystem(LeafSystem):
 
     Args:
         model, body_model, settings, q_home, X_WDrop, mushroom_geometries, grip_forces,
-            crate_box: those of `PlannerCore`.
+            carry_forces, crate_box: those of `PlannerCore`.
         num_robot_positions: n_r, positions of the robot model instance.
         finger_indices: the two finger positions within the robot instance's positions.
     """
@@ -63,12 +63,14 @@ class PlannerSystem(LeafSystem):
         finger_indices: tuple[int, int],
         mushroom_geometries: Optional[Sequence] = None,
         grip_forces: Optional[Sequence[float]] = None,
+        carry_forces: Optional[Sequence[float]] = None,
         crate_box: Optional[tuple] = None,
     ):
         super().__init__()
         self.core = PlannerCore(
             model, body_model, settings, q_home=q_home, X_WDrop=X_WDrop,
-            mushroom_geometries=mushroom_geometries, grip_forces=grip_forces, crate_box=crate_box,
+            mushroom_geometries=mushroom_geometries, grip_forces=grip_forces, carry_forces=carry_forces,
+            crate_box=crate_box,
         )  # fmt: skip
         self.settings = settings
         self.n = self.core.n

@@ -192,6 +192,12 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         choice = strategy.Choose(core, st, obs, q_cmd, reselect=True)
         if choice is not None:
             start(choice)
+    if (st.mode in (Mode.DETACH, Mode.CARRY, Mode.LOWER) and target is not None and core.carry_forces is not None
+            and target < len(status) and status[target] == MushroomStatus.HELD_BY_ROBOT and st.gripper[0] > 0.5):  # fmt: skip
+        # Off its bag: squeeze only as hard as the carry needs. Kept at the pull-off's grip,
+        # the pad pressure on a held stipe keeps rising while it swings in the hand.
+        close, opening, force = st.gripper
+        st.gripper = (close, opening, min(force, core.carry_forces[target]))
     if st.mode not in (Mode.DETACH, Mode.CARRY) or strategy.after_grip != Mode.DETACH:
         st.detach_request = None
     if strategy.meets_operator and st.mode in (Mode.APPROACH, Mode.DESCEND):

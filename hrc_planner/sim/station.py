@@ -402,6 +402,12 @@ def MakeHrcStation(
                 GripSetpointFor(GripAction.PULL, spec.stipe_diameter, ctrl.grip_force_limit_n,
                                 scenario.grip_policy, breakaway=scenario.breakaway).force_n
                 for spec in specs
+            ],
+            carry_forces=[
+                # Once it is off the bag: what the carry and the lowering need.
+                GripSetpointFor(GripAction.PLACE, spec.stipe_diameter, ctrl.grip_force_limit_n,
+                                scenario.grip_policy).force_n
+                for spec in specs
             ],  # fmt: skip
         )
     )  # fmt: skip
