@@ -296,3 +296,26 @@ def test_the_batched_polyline_check_agrees_with_the_edge_checks(board_model):
         verdicts.append(edges)
     assert any(verdicts) and not all(verdicts)  # both outcomes were tested
     assert contact.PolylineFree(Q_A[None], 0.04) == contact.ConfigFree(Q_A, 0.04)
+
+
+def test_a_start_inside_the_padding_gets_out_around_the_board(board_model):
+    """The arm inside the padding (not touching) with the straight way blocked: the padded
+    planner refuses the start, the waypoints layer plans against the scene itself."""
+    from hrc_planner.planning.waypoints import Waypoints
+
+    m = board_model
+    pad = m.path_config.padding
+    start = None
+    for q in np.linspace(Q_A, 0.5 * (Q_A + Q_B), 400):  # toward the board, until inside the padding
+        d = m.MinDistance(q, max_distance=0.2)
+        if 0.0 < d < 0.6 * pad:
+            start = q
+            break
+    assert start is not None
+    assert m.paths.Plan(start, Q_B, fingers=0.04).method == "start_in_collision"
+    wp = Waypoints(m, PlannerConfig(), Q_HOME, None, q_hub=Q_HOME)
+    path = wp.Path(start, Q_B, fingers=0.04)
+    assert path is not None and len(path) > 2  # not the straight edge (it crosses the board)
+    np.testing.assert_allclose(path[0], start)
+    np.testing.assert_allclose(path[-1], Q_B)
+    assert m.contact.SplineFree(path, 0.04)  # every edge of what will be followed touches nothing
