@@ -67,8 +67,15 @@
   controller:
     grip_force_limit_n: 30.0
 
+# The operator of the zoned scenarios behaves as a person beside a robot (as in shared_shelf
+# below): the robot's gripper or arm within 0.25 m of the way to the mushroom it is heading for
+# makes it hesitate, or switch to another one, after a reaction time. Not in co_picking and
+# handover, where the hand and the gripper meet by design.
 default:
   <<: *defaults
+  operator: &operator_beside_robot
+    <<: *operator
+    hesitation_distance: 0.25
 
 no_operator:
   <<: *defaults
@@ -82,6 +89,7 @@ no_operator:
 # grasps are matched to the shelf's stipes by position (hrc_planner.grasp.matching).
 learned_grasps:
   <<: *defaults
+  operator: *operator_beside_robot
   camera:
     name: bag_camera
     width: 640
@@ -108,7 +116,7 @@ learned_grasps:
 real_operator_motion:
   <<: *defaults
   operator:
-    <<: *operator
+    <<: *operator_beside_robot
     arm_motion: cmu
 
 # The robot goes for the mushroom the operator's hand is heading for, arrives at its grasp on
