@@ -319,3 +319,18 @@ def test_a_start_inside_the_padding_gets_out_around_the_board(board_model):
     np.testing.assert_allclose(path[0], start)
     np.testing.assert_allclose(path[-1], Q_B)
     assert m.contact.SplineFree(path, 0.04)  # every edge of what will be followed touches nothing
+
+
+def test_the_search_starts_from_a_start_a_hair_past_a_joint_limit(board_model):
+    """A measured start just outside the limits (tracking error) still gets its path around the
+    board, beginning at the start itself (the search tree grows from it clipped)."""
+    from hrc_planner.planning.paths import PathPlanner
+
+    m = board_model
+    upper = m.q_upper.copy()
+    upper[0] = Q_A[0] - 1e-4  # the start is 0.1 mrad past joint 1's upper limit
+    planner = PathPlanner(m.static, m.q_lower, upper, m.path_config)
+    result = planner.Plan(Q_A, Q_B, fingers=0.04)
+    assert result.method == "rrt_connect" and result.waypoints is not None
+    np.testing.assert_allclose(result.waypoints[0], Q_A)
+    np.testing.assert_allclose(result.waypoints[-1], Q_B)

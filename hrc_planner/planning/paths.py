@@ -237,9 +237,12 @@ class PathPlanner:
         validator = EdgeValidator(si)
         si.setMotionValidator(validator)
         ss.setStateValidityChecker(lambda s: st.ConfigFree(vec(s), fingers))
+        # A measured start a hair past a joint limit (tracking error) is outside OMPL's bounds and
+        # would end the search at once: the tree starts from it clipped to the limits.
+        q_start_in = np.clip(q_start, self.q_lower, self.q_upper)
         start, goal = space.allocState(), space.allocState()
         for i in range(n):
-            start[i], goal[i] = float(q_start[i]), float(q_goal[i])
+            start[i], goal[i] = float(q_start_in[i]), float(np.clip(q_goal[i], self.q_lower[i], self.q_upper[i]))
         ss.setStartAndGoalStates(start, goal)
         ss.setPlanner(og.RRTConnect(si))
         # Ends after a number of edge checks (the same on any machine); the time limit is only a
@@ -257,4 +260,5 @@ class PathPlanner:
         simplifier.reduceVertices(path)
         simplifier.collapseCloseVertices(path)
         poly = np.stack([vec(path.getState(i)) for i in range(path.getStateCount())])
+        poly[0], poly[-1] = q_start, q_goal
         return poly if st.PolylineFree(poly, fingers) else None
