@@ -229,7 +229,11 @@ def test_shared_shelf_loads_and_shares_the_shelf():
     default = LoadScenario(scenario_name="default")
     op = sc.operator
     assert op.sees_robot_target is False and default.operator.sees_robot_target is True
-    assert op.hesitation_distance > 0 and default.operator.hesitation_distance == 0.0
+    # The zoned default's operator reacts to the robot by the same rule; where hand and gripper
+    # meet by design (co-picking, hand-over) it does not.
+    assert op.hesitation_distance > 0 and default.operator.hesitation_distance == op.hesitation_distance
+    for name in ("co_picking", "handover"):
+        assert LoadScenario(scenario_name=name).operator.hesitation_distance == 0.0
     assert op.choice_temperature > 0.1 and default.operator.choice_temperature is None
     assert sc.robot.zone_x_min is None and sc.robot.base_xyz == default.robot.base_xyz
     # The same walking range (the layout's arm gap), but no mushroom is left to the robot.
