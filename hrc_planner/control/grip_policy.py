@@ -48,9 +48,9 @@ class GripPolicyConfig:
         friction: pad-stipe Coulomb friction coefficient used for sizing (dynamic, conservative).
         safety_factor: grip force / the force friction needs (human precision grips keep
             about 1.4-2 times the slip force; Johansson & Westling 1984). 1.4: the pull-off
-            grip (9.3 N) presses a 10 mm stipe, the thinnest, to 224 kPa in the pad trials and
-            to 230 kPa in the closed loop, under the 250 kPa bruising pressure (at 1.6, 10.7 N:
-            239 and 244 kPa, too little margin for the arm's motion), and still pulls every
+            grip (9.3 N) presses a 10 mm stipe, the thinnest, to 224 kPa in the pad trials
+            (the closed loop's highest on seed 13: 223 kPa), under the 250 kPa bruising pressure
+            (at 1.6, 10.7 N: 239 kPa, and 244 kPa in the closed loop), and still pulls every
             trial stipe off (so does 8 N; control/README.md).
         carry_acceleration: the arm's acceleration while carrying [m/s^2].
         cut_force_n: lateral force of the operator's knife on the stipe while cutting [N].
