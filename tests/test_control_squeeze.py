@@ -63,9 +63,11 @@ def test_weak_grip_drops_a_heavy_cap_and_strong_grip_damages_it():
     assert not RunTrial(TrialConfig(grip_force_limit_n=strong, damage=lenient), HEAVY_CAP).damaged
 
 
-def _OpenFinger(kp: float, kd: float, mass: float = 0.015, step: float = 2e-3, duration: float = 0.3):
-    """One prismatic finger of `mass` on a 2 ms SAP plant, told to open to 13 mm from 40 mm by
-    the gripper at (kp, kd): its positions and velocities over the last 0.1 s."""
+def _OpenFinger(kp: float, kd: float, mass: float = 0.015, step: float = 2e-3, duration: float = 0.8,
+                start: float = 0.04, opening: float = 0.0264, window: float = 0.1):
+    """Two prismatic fingers of `mass` on a 2 ms SAP plant, told by the gripper at (kp, kd) to
+    move from `start` each to an `opening` (both together; 13 mm each by default, from 40 mm):
+    the first finger's positions and velocities over the last `window` s."""
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
     from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
     from pydrake.systems.analysis import Simulator
@@ -84,20 +86,20 @@ def _OpenFinger(kp: float, kd: float, mass: float = 0.015, step: float = 2e-3, d
         plant.AddJointActuator(f"m{i}", joints[-1])
     plant.Finalize()
     gripper = builder.AddSystem(ForceLimitedGripper(30.0, period=step, kp=kp, kd=kd))
-    command = builder.AddSystem(ConstantVectorSource([0.0, 0.0264, 0.0]))
+    command = builder.AddSystem(ConstantVectorSource([0.0, opening, 0.0]))
     builder.Connect(command.get_output_port(), gripper.GetInputPort("command"))
     builder.Connect(plant.get_state_output_port(), gripper.GetInputPort("finger_state"))
     builder.Connect(gripper.GetOutputPort("finger_force"), plant.get_actuation_input_port())
     diagram = builder.Build()
     sim = Simulator(diagram)
     ctx = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
-    plant.SetPositions(ctx, [0.04, 0.04])
+    plant.SetPositions(ctx, [start, start])
     q, v = [], []
     t = 0.0
     while t < duration - 1e-9:
         t += step
         sim.AdvanceTo(t)
-        if t > duration - 0.1:
+        if t > duration - window:
             q.append(plant.GetPositions(ctx)[0])
             v.append(plant.GetVelocities(ctx)[0])
     return np.array(q), np.array(v)
@@ -118,3 +120,17 @@ def test_the_open_fingers_settle_with_the_workcell_gains_and_the_unstable_ones_a
     with pytest.raises(ValueError, match="unstable at a 2 ms step"):
         ForceLimitedGripper(30.0, period=2e-3, kp=5000.0, kd=15.0, finger_mass=0.015)
     ForceLimitedGripper(30.0, period=2e-3, kp=ctrl.finger_kp, kd=ctrl.finger_kd, finger_mass=0.015)
+
+
+def test_the_fingers_open_at_the_hands_speed_not_at_once():
+    # From closed on a stipe (9 mm each) to wide open (40 mm each): the reference ramps at the
+    # Franka Hand's 0.05 m/s, so the pads leave a held stipe slowly (a step threw them open at
+    # over 1.5 m/s and kicked the mushroom out of the hand at 1.1 m/s).
+    from hrc_planner.sim.scenario import ControllerConfig
+
+    ctrl = ControllerConfig()
+    q, v = _OpenFinger(ctrl.finger_kp, ctrl.finger_kd, start=0.009, opening=0.08, duration=0.9, window=0.9)
+    assert np.abs(v).max() <= 1.1 * ctrl.opening_speed
+    t_half = (np.argmax(q >= 0.0245) + 1) * 2e-3  # halfway, 15.5 mm out: 0.31 s at 0.05 m/s
+    assert t_half == pytest.approx(0.0155 / ctrl.opening_speed, abs=0.03)
+    np.testing.assert_allclose(q[-1], 0.04, atol=2e-4)  # open by 0.62 s and held there

@@ -10,6 +10,11 @@ kp x closing_speed [N/s] while the finger is almost still, and the squeeze settl
 min(grip force, force_limit) with no impact overshoot. The output never exceeds that value in
 the closing direction, nor `force_limit` in either direction.
 
+Opening, the reference moves outward at `opening_speed` (the hand's speed again) from where the
+fingers are. A step to the open width would throw the fingers open at over 1.5 m/s (30 N on
+15 g), and the pads leaving a held stipe that fast kick it: a mushroom let go over the crate
+left the hand at 1.1 m/s and was bruised where it landed.
+
 The reference is discrete state, updated every `period` (the plant's time step), and the PD
 force is computed from the state at the start of each plant step: an explicit loop, stable at
 that period for the finger's mass m only when a + 2 b < 4 with a = kp period^2 / m and
@@ -42,6 +47,7 @@ class ForceLimitedGripper(LeafSystem):
         period: reference update period [s] (the plant's time step).
         kp, kd: finger PD gains [N/m], [N s/m] (opening and closing).
         closing_speed: speed of the closing reference [m/s].
+        opening_speed: speed of the opening reference [m/s].
         finger_mass: each finger's mass [kg]; given, the gains are checked for the period.
 
     Input ports:
@@ -52,12 +58,13 @@ class ForceLimitedGripper(LeafSystem):
     """
 
     def __init__(self, force_limit: float, period: float = 2e-3, kp: float = 5000.0, kd: float = 15.0,
-                 closing_speed: float = 0.05, finger_mass: float | None = None):  # fmt: skip
+                 closing_speed: float = 0.05, finger_mass: float | None = None,
+                 opening_speed: float = 0.05):  # fmt: skip
         super().__init__()
         if not force_limit > 0:
             raise ValueError(f"force_limit must be > 0, got {force_limit}")
-        if not (period > 0 and closing_speed > 0 and kp > 0 and kd >= 0):
-            raise ValueError("ForceLimitedGripper: period, closing_speed, kp must be > 0 and kd >= 0")
+        if not (period > 0 and closing_speed > 0 and opening_speed > 0 and kp > 0 and kd >= 0):
+            raise ValueError("ForceLimitedGripper: period, closing_speed, opening_speed, kp must be > 0 and kd >= 0")
         if finger_mass is not None:
             margin = ExplicitStability(kp, kd, period, finger_mass)
             if margin > 3.0:
@@ -66,10 +73,10 @@ class ForceLimitedGripper(LeafSystem):
                     f"for {finger_mass * 1e3:g} g fingers (kp h^2/m + 2 kd h/m = {margin:.2f}, must be <= 3)"
                 )  # fmt: skip
         self.force_limit, self.kp, self.kd = float(force_limit), kp, kd
-        self.period, self.closing_speed = period, closing_speed
+        self.period, self.closing_speed, self.opening_speed = period, closing_speed, opening_speed
         self._command = self.DeclareVectorInputPort("command", 3)
         self._fingers = self.DeclareVectorInputPort("finger_state", 4)
-        # [q_ref1, q_ref2, closing (0/1)]
+        # [q_ref1, q_ref2, closing (0/1)]; NaN: from the measured fingers
         self._ref = self.DeclareDiscreteState(BasicVector([np.nan, np.nan, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._UpdateReference)
         self.DeclareVectorOutputPort("finger_force", 2, self.CalcFingerForce)
@@ -85,7 +92,10 @@ class ForceLimitedGripper(LeafSystem):
             new = np.maximum(start - self.closing_speed * self.period, -self.force_limit / self.kp - 0.01)
             discrete_state.get_mutable_vector(self._ref).SetFromVector([new[0], new[1], 1.0])
         else:
-            discrete_state.get_mutable_vector(self._ref).SetFromVector([0.5 * opening, 0.5 * opening, 0.0])
+            start = ref[:2] if ref[2] < 0.5 and np.all(np.isfinite(ref[:2])) else q
+            step = self.opening_speed * self.period
+            new = start + np.clip(0.5 * opening - start, -step, step)
+            discrete_state.get_mutable_vector(self._ref).SetFromVector([new[0], new[1], 0.0])
 
     def CalcFingerForce(self, context, output) -> None:
         close, opening, force = self._command.Eval(context)
@@ -93,7 +103,9 @@ class ForceLimitedGripper(LeafSystem):
         q, v = x[:2], x[2:]
         ref = context.get_discrete_state(self._ref).get_value()
         closing = close >= 0.5
-        target = ref[:2] if (closing and ref[2] >= 0.5) else (q if closing else np.full(2, 0.5 * opening))
+        # The reference of the present direction; until it has one, the fingers hold still.
+        ramped = np.all(np.isfinite(ref[:2])) and (ref[2] >= 0.5) == closing
+        target = ref[:2] if ramped else q
         f = self.kp * (target - q) - self.kd * v
         squeeze = min(abs(force), self.force_limit)
         lower = -squeeze if closing else -self.force_limit

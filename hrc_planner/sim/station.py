@@ -434,7 +434,7 @@ def MakeHrcStation(
     gripper = builder.AddSystem(
         ForceLimitedGripper(
             ctrl.grip_force_limit_n, period=plant.time_step(), kp=ctrl.finger_kp, kd=ctrl.finger_kd,
-            closing_speed=ctrl.closing_speed,
+            closing_speed=ctrl.closing_speed, opening_speed=ctrl.opening_speed,
             finger_mass=min(plant.GetBodyByName(b, robot).default_mass() for b in ("panda_leftfinger", "panda_rightfinger")),
         )
     )  # fmt: skip
