@@ -86,6 +86,30 @@ def test_a_blocked_edge_detours_through_the_nearest_free_via(board_model):
     assert all(np.abs(result.waypoints - blocked).max(axis=1) > 1e-3)
 
 
+def test_a_search_path_faster_than_the_via_detour_is_taken_and_the_detour_is_kept_without_searches(board_model):
+    """The via detour competes with the searches by the joint travel at the speed limits: a
+    roundabout via loses to a search's path, and with no searches it is the path."""
+    import dataclasses
+
+    from hrc_planner.planning.paths import PathPlanner
+
+    m = board_model
+    # Over the board, the wrist turned 2 rad out and back: free, but slow.
+    roundabout = Q_HOME + np.array([0.0, -0.3, 0.0, 0.9, 0.0, -0.6, 2.0])
+    assert m.static.EdgeFree(Q_A, roundabout, 0.04) and m.static.EdgeFree(roundabout, Q_B, 0.04)
+    speeds = m.v_max
+    planner = PathPlanner(m.static, m.q_lower, m.q_upper, m.path_config, via=[roundabout], speeds=speeds)
+    result = planner.Plan(Q_A, Q_B, fingers=0.04)
+    assert result.method == "rrt_connect" and result.waypoints is not None
+    via_time = planner.TravelTime(np.stack([Q_A, roundabout, Q_B]))
+    assert planner.TravelTime(result.waypoints) < via_time
+    # TravelTime: each segment at its slowest joint's pace.
+    assert via_time == pytest.approx(np.max(np.abs(roundabout - Q_A) / speeds) + np.max(np.abs(Q_B - roundabout) / speeds))
+    only_via = PathPlanner(m.static, m.q_lower, m.q_upper, dataclasses.replace(m.path_config, searches=0),
+                           via=[roundabout], speeds=speeds)  # fmt: skip
+    assert only_via.Plan(Q_A, Q_B, fingers=0.04).method == "via"
+
+
 def test_an_unreachable_goal_gives_no_path(board_model):
     m = board_model
     inside = None

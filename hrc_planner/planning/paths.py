@@ -3,10 +3,11 @@
 The static scene is the planning model (shelf, bags, crates, pedestal, the mushrooms still on
 their bags, the robot itself), checked by Drake's `SceneGraphCollisionChecker` (configuration
 and edge checks with padding). A path between two configurations is the straight joint-space
-segment when that edge is free, else the shortest detour through one of the via configurations
-(home, the hub over the crate) whose two edges are free, else
-OMPL's RRTConnect (with Drake's edge check as OMPL's motion
-validator) shortened by OMPL's path simplifier (by step counts, not time). Either way the path that is returned is the one the
+segment when that edge is free, else the fastest (by the joint travel at the speed limits) of the
+shortest detour through one of the via configurations (home, the hub over the crate) whose two
+edges are free and of `searches` runs of OMPL's RRTConnect (with Drake's edge check as OMPL's
+motion validator), each shortened by OMPL's path simplifier (by step counts, not time). Either
+way the path that is returned is the one the
 time parameterisation will follow: the natural cubic spline through its waypoints
 (planning/timing.py `FitJointPath`), sampled at the checker's edge step and every consecutive
 pair edge-checked; where the spline leaves free space the polyline is densified and checked
@@ -42,6 +43,8 @@ class PathConfig:
         time_limit_s: a backstop on one query's wall time [s].
         densify: the largest joint-space spacing of the returned waypoints [rad].
         seed: OMPL's random seed (fixed: the same query gives the same path).
+        searches: RRTConnect searches per query whose straight edge is blocked; the fastest of
+            their paths and the via detour (by the joint travel at the speed limits) is kept.
     """
 
     padding: float = 0.005
@@ -50,6 +53,7 @@ class PathConfig:
     time_limit_s: float = 60.0
     densify: float = 0.08
     seed: int = 1
+    searches: int = 2
 
 
 @dataclass
@@ -164,14 +168,15 @@ class PathPlanner:
         static: the padded static checker (planned paths keep `config.padding`).
         q_lower, q_upper: [n] joint limits.
         config: the path settings.
-        via: configurations [V, n] (or one [n]) for the deterministic detour, tried before a
-            search; of those whose two edges are free, the shortest detour (by the largest joint
-            travel) is taken.
+        via: configurations [V, n] (or one [n]) for the detour: of those whose two edges are
+            free, the shortest detour (by the largest joint travel) competes with the searches.
+        speeds: [n] the joint speed limits that rank the candidate paths (default: all 1).
     """
 
     def __init__(self, static: StaticChecker, q_lower: np.ndarray, q_upper: np.ndarray, config: PathConfig,
-                 via: Optional[np.ndarray] = None):  # fmt: skip
+                 via: Optional[np.ndarray] = None, speeds: Optional[np.ndarray] = None):  # fmt: skip
         self.static = static
+        self.speeds = np.ones(len(q_lower)) if speeds is None else np.asarray(speeds, float)
         self.via = np.zeros((0, len(q_lower))) if via is None else np.atleast_2d(np.asarray(via, float))
         self.q_lower, self.q_upper = np.asarray(q_lower, float), np.asarray(q_upper, float)
         self.config = config
@@ -190,23 +195,36 @@ class PathPlanner:
             if not (start_free and st.EdgeFree(q_start, q_goal, fingers)):
                 if not start_free:
                     return PathResult(None, "start_in_collision", 1e3 * (time.perf_counter() - t0))
-                # The deterministic detour first: through the nearest free via configuration.
+                # The detour through the nearest free via configuration, and the searches' paths:
+                # the fastest first (a detour through home costs 2.6-2.8 s where a search's path
+                # takes 1.6-2.5 s; a search's path can also wander, 3.1 s against 1.7 s).
                 def travel(v):
                     return float(np.max(np.abs(v - q_start)) + np.max(np.abs(q_goal - v)))
 
+                candidates = []
                 for v in sorted(self.via, key=travel):
                     if st.EdgeFree(q_start, v, fingers) and st.EdgeFree(v, q_goal, fingers):
-                        poly, method = np.stack([q_start, v, q_goal]), "via"
+                        candidates.append((np.stack([q_start, v, q_goal]), "via"))
                         break
-                else:
-                    poly, method = self._Rrt(q_start, q_goal, fingers), "rrt_connect"
-                if poly is None:
-                    return PathResult(None, "failed", 1e3 * (time.perf_counter() - t0))
-            for spacing in (self.config.densify, 0.5 * self.config.densify, 0.2 * self.config.densify):
-                waypoints = Densify(poly, spacing)
-                if st.SplineFree(waypoints, fingers):
-                    return PathResult(waypoints, method, 1e3 * (time.perf_counter() - t0))
+                for _ in range(self.config.searches):
+                    searched = self._Rrt(q_start, q_goal, fingers)
+                    if searched is not None:
+                        candidates.append((searched, "rrt_connect"))
+                candidates.sort(key=lambda c: self.TravelTime(c[0]))
+            else:
+                candidates = [(poly, method)]
+            for poly, method in candidates:
+                for spacing in (self.config.densify, 0.5 * self.config.densify, 0.2 * self.config.densify):
+                    waypoints = Densify(poly, spacing)
+                    if st.SplineFree(waypoints, fingers):
+                        return PathResult(waypoints, method, 1e3 * (time.perf_counter() - t0))
             return PathResult(None, "failed", 1e3 * (time.perf_counter() - t0))
+
+    def TravelTime(self, polyline: np.ndarray) -> float:
+        """The polyline's [M, n] time at the speed limits, each segment at its slowest joint's
+        pace (a lower bound of the timed path's duration) [s]."""
+        steps = np.abs(np.diff(np.asarray(polyline, float), axis=0)) / self.speeds
+        return float(steps.max(axis=1).sum()) if len(steps) else 0.0
 
     def _Rrt(self, q_start, q_goal, fingers: float) -> Optional[np.ndarray]:
         from ompl import base as ob

@@ -94,11 +94,11 @@ class Waypoints:
             import toppra  # noqa: F401
         # Collision-free paths; blocked straight edges detour through home or the hub before any search.
         self.paths = PathPlanner(model.static, model.q_lower, model.q_upper, model.path_config,
-                                 via=_Distinct([self.q_home, self.q_hub]))  # fmt: skip
+                                 via=_Distinct([self.q_home, self.q_hub]), speeds=model.v_max)  # fmt: skip
         # From a start inside the padding (the pull-out's end by a neighbour, a grasp by a bag):
         # the same planner against the scene itself (no padding).
         self.unpadded_paths = PathPlanner(model.contact, model.q_lower, model.q_upper, model.path_config,
-                                          via=_Distinct([self.q_home, self.q_hub]))  # fmt: skip
+                                          via=_Distinct([self.q_home, self.q_hub]), speeds=model.v_max)  # fmt: skip
 
     def Height(self, q: np.ndarray) -> float:
         """The gripper frame's height at arm configuration q [m]."""
