@@ -153,8 +153,8 @@ class PlannerCore:
         """(q_over, q_low) [n] each: over a spot in the crate at `q_cmd`'s height, and straight
         below it the arm configuration at which the carried mushroom's lowest point (its cap
         centre less its radius, from `obs.caps`) is `release_clearance` above the ground there:
-        the crate's floor or the mushrooms already under it (planning/release.py chooses the
-        spot, the lowest ground the hand reaches down to). None when the mushroom is there
+        the crate's floor or the mushrooms already under it. Of the candidate spots
+        (planning/release.py), the one where it falls least. None when the mushroom is there
         already, no crate is known, or no way down is free."""
         if self.crate_box is None or st.target is None or st.target >= len(obs.caps):
             return None
@@ -185,12 +185,13 @@ class PlannerCore:
         static, wp = self.model.static, self.waypoints
         ignore = wp.Geometries([*st.removed, st.target])
         best = None  # (fall [m], rank, q_over, q_low)
-        # The best spots, and others spread over the rest (higher ground the hand may reach
-        # deeper into: a smaller fall than a floor spot it cannot reach down to).
+        # The best spots, and others spread over the rest (where the hand may reach lower than
+        # over a floor spot by a wall).
         half = RELEASE_SPOTS_TRIED // 2
         rest = spots[half:]
         spread = [rest[k] for k in np.linspace(0, len(rest) - 1, min(half, len(rest))).astype(int)] if rest else []
-        for rank, spot in enumerate(spots[:half] + spread):
+        candidates = []
+        for spot in spots[:half] + spread:
             drop = min(float(cap[2] - cap[3]) - (spot.ground_z + clearance),
                        float(tip.translation()[2]) - (spot.ground_z + 2.0 * clearance))  # fmt: skip
             if drop <= 0.005 and np.linalg.norm(spot.shift) < 0.01:
@@ -198,25 +199,27 @@ class PlannerCore:
             drop = max(drop, 0.0)
             q_over, ok = self.model.SolveIK(RigidTransform(X.rotation(), g + [*spot.shift, 0.0]), q_cmd,
                                             position_tolerance=0.002, angle_tolerance=0.05)  # fmt: skip
-            if not ok:
-                continue
-            # As deep as the hand fits there: the way down checked with the paths' padding, and
-            # the hand kept RELEASE_WALL_M from the walls at the bottom (a spot by a wall pressed
-            # the hand on it under tracking error).
-            for fraction in (1.0, 0.8, 0.6, 0.4, 0.2):
-                fall = (1.0 - fraction) * drop
-                if best is not None and fall >= best[0] - 1e-3:
-                    break  # no lower than the best spot's
-                X_low = RigidTransform(X.rotation(), g + [*spot.shift, -fraction * drop])
-                q_low, ok = self.model.SolveIK(X_low, q_over, position_tolerance=0.002, angle_tolerance=0.05)
-                if not ok or self.model.MinDistance(q_low, ignore_geometries=ignore) < RELEASE_WALL_M:
-                    continue
-                with static.Ignoring(wp.Bodies([*st.removed, st.target])):
-                    if static.SplineFree(np.stack([q_cmd, q_over, q_low]), 0.006):
-                        best = (fall, rank, q_over, q_low)
-                        break
-            if best is not None and best[0] < 1e-3:
-                break  # let go at the release clearance: no spot does better
+            if ok:
+                candidates.append((spot, drop, q_over))
+        # As deep as the hand fits at each: the way down checked with the paths' padding, and the
+        # hand kept RELEASE_WALL_M from the walls at the bottom (a spot by a wall pressed the
+        # hand on it under tracking error); where no spot allows that, the padding alone.
+        for wall in (RELEASE_WALL_M, 0.0):
+            for rank, (spot, drop, q_over) in enumerate(candidates):
+                for fraction in (1.0, 0.8, 0.6, 0.4, 0.2):
+                    fall = (1.0 - fraction) * drop
+                    if best is not None and fall >= best[0] - 1e-3:
+                        break  # no lower than the best spot's
+                    X_low = RigidTransform(X.rotation(), g + [*spot.shift, -fraction * drop])
+                    q_low, ok = self.model.SolveIK(X_low, q_over, position_tolerance=0.002, angle_tolerance=0.05)
+                    if not ok or (wall > 0 and self.model.MinDistance(q_low, ignore_geometries=ignore) < wall):
+                        continue
+                    with static.Ignoring(wp.Bodies([*st.removed, st.target])):
+                        if static.SplineFree(np.stack([q_cmd, q_over, q_low]), 0.006):
+                            best = (fall, rank, q_over, q_low)
+                            break
+            if best is not None:
+                break
         # The spot where the mushroom falls least (its lowest point `release_clearance` above
         # the ground there when the hand reaches down all the way).
         return None if best is None else (best[2], best[3])
