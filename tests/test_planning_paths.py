@@ -264,9 +264,11 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
     for pile in (None, 0.05):
         caps = [held]
         status = [MushroomStatus.HELD_BY_ROBOT]
+        floor = lo[2]
         if pile is not None:  # one already in the crate, its top 5 cm above the floor
             caps.append(np.array([crate.xyz[0], crate.xyz[1], lo[2] + pile - 0.02, 0.02]))
             status.append(MushroomStatus.IN_CRATE)
+            floor = lo[2] + pile
         obs = Observation(time=0.0, q=q_above, fingers=np.array([0.006, 0.006]), caps=np.array(caps),
                           status=np.array(status))  # fmt: skip
         st = PlannerState(mode=Mode.CARRY, target=0)
@@ -275,22 +277,16 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
         q_over, q_low = release
         p_over = model.X_WG(q_over).translation()
         np.testing.assert_allclose(p_over[2], p_G[2], atol=0.003)  # over the crate at the carry's height
-        # Then straight down (each pose within the IK's 2 mm of its target).
-        np.testing.assert_allclose(model.X_WG(q_low).translation()[:2], p_over[:2], atol=0.0045)
+        np.testing.assert_allclose(model.X_WG(q_low).translation()[:2], p_over[:2], atol=0.003)  # then straight down
         p_low = model.X_WG(q_low).translation()
         drop = p_G[2] - p_low[2]
         lowest = held[2] - held[3] - drop
+        assert 0.0 <= lowest - floor <= 0.02, (pile, lowest - floor)
         # The carried mushroom's footprint (cap disc, pads, the stipe beyond) moved over the
-        # crate's inside, clear of its walls, and (with room beside the one already there) off
-        # its disc: let go over the floor, not over the pile's top.
+        # crate's inside, clear of its walls.
         cap_low = held[:2] + (p_low[:2] - p_G[:2])
-        points = np.array([cap_low - held[3], cap_low + held[3], p_low[:2], 2 * p_low[:2] - cap_low])
-        assert np.all(points >= lo[:2]) and np.all(points <= hi[:2])
-        if pile is not None:
-            other = caps[1]
-            nearest = np.clip(other[:2], points.min(axis=0), points.max(axis=0))
-            assert np.linalg.norm(nearest - other[:2]) > other[3]
-        assert 0.0 <= lowest - lo[2] <= 0.02, (pile, lowest - lo[2])
+        for p in (cap_low - held[3], cap_low + held[3], p_low[:2], 2 * p_low[:2] - cap_low):
+            assert np.all(p >= lo[:2]) and np.all(p <= hi[:2])
 
 
 def test_static_linearization_gradients_match_finite_differences(board_model):

@@ -30,12 +30,11 @@ from hrc_planner.planning.certify import AT_GRASP_MODES, HELD_MODES, BrakeAlong,
 from hrc_planner.planning.mpc import MpcConfig, MpcProblem, OperatorPrediction, SolveMpc
 from hrc_planner.planning.operator_view import UNKNOWN, OperatorView
 from hrc_planner.planning.planning_model import PlanningModel
-from hrc_planner.planning.release import ReleaseSpot, ReleaseSpots
 from hrc_planner.planning.rendezvous import MeetingRate
 from hrc_planner.planning.safety import SeparationMonitor
 from hrc_planner.planning.settings import PlannerConfig
 from hrc_planner.planning.strategies import MakeStrategy, OperatorIntent
-from hrc_planner.planning.task import OPEN, PhaseReference, StepTask
+from hrc_planner.planning.task import PhaseReference, StepTask
 from hrc_planner.planning.types import Mode, MushroomStatus, Observation, Plan, PlannerState
 from hrc_planner.planning.waypoints import Waypoints
 from hrc_planner.robot import PANDA_TCP_FRAME
@@ -55,10 +54,6 @@ _ON_THE_PATH = (Mode.DESCEND, Mode.GRIP, Mode.DETACH, Mode.LOWER, Mode.RELEASE)
 # A plan the gate refuses for a static contact is solved again this many times, its distances
 # linearised at the refused plan (a second step of sequential convex programming).
 STATIC_RELINEARIZATIONS = 1
-# Release spots, best first, for which a way down into the crate is looked for.
-RELEASE_SPOTS_TRIED = 8
-RELEASE_WALL_M = 0.01  # the hand's clearance from the crate at the release pose [m]
-FINGERTIP_M = 0.012  # a finger's pad and body beyond its inner face, along the fingers' axis [m]
 
 
 class PlannerCore:
@@ -150,79 +145,49 @@ class PlannerCore:
         return st
 
     def ReleasePose(self, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Optional[tuple]:
-        """(q_over, q_low) [n] each: over a spot in the crate at `q_cmd`'s height, and straight
-        below it the arm configuration at which the carried mushroom's lowest point (its cap
-        centre less its radius, from `obs.caps`) is `release_clearance` above the ground there:
-        the crate's floor or the mushrooms already under it. Of the candidate spots
-        (planning/release.py), the one where it falls least. None when the mushroom is there
-        already, no crate is known, or no way down is free."""
+        """(q_over, q_low) [n] each: over the crate at `q_cmd`'s height, and straight below it
+        the arm configuration at which the carried mushroom's
+        lowest point (its cap centre less its radius, from `obs.caps`) is `release_clearance`
+        above the crate's floor or the highest mushroom already in the crate; None when it is
+        there already, no crate is known, or the way down is not free."""
         if self.crate_box is None or st.target is None or st.target >= len(obs.caps):
             return None
         lo, hi = self.crate_box
         cap = obs.caps[st.target]
-        in_crate = [
-            obs.caps[m] for m in np.flatnonzero(np.asarray(obs.status) == MushroomStatus.IN_CRATE)
-            if m < len(obs.caps) and np.all(obs.caps[m, :2] >= lo[:2]) and np.all(obs.caps[m, :2] <= hi[:2])
-        ]  # fmt: skip
+        pile = lo[2]
+        for m in np.flatnonzero(np.asarray(obs.status) == MushroomStatus.IN_CRATE):
+            if m < len(obs.caps) and np.all(obs.caps[m, :2] >= lo[:2]) and np.all(obs.caps[m, :2] <= hi[:2]):
+                pile = max(pile, float(obs.caps[m, 2] + obs.caps[m, 3]))
+        drop = float(cap[2] - cap[3]) - (pile + self.settings.release_clearance)
         X = self.model.X_WG(q_cmd)
-        # The fingertips stay clear of the ground too (they may reach lower than the cap).
+        # The fingertips stay clear of the floor and the pile too (they may reach lower than the cap).
         tip = self.model.plant.GetFrameByName(PANDA_TCP_FRAME, self.model.robot).CalcPoseInWorld(self.model.plant_context)
-        clearance = self.settings.release_clearance
-        # The carried mushroom is not in the planning scene, nor are those in the crate: the
-        # footprint (the cap's disc, the stipe out to as far beyond the pads as the cap is, and
-        # the fingertips opened wide to let go) is kept inside the walls and off the pile's discs.
+        drop = min(drop, float(tip.translation()[2]) - (pile + 2.0 * self.settings.release_clearance))
+        if drop <= 0.005:
+            return None
+        static, wp = self.model.static, self.waypoints
+        # The carried mushroom is not in the planning scene: centre its footprint (the cap's
+        # disc and the stipe out to as far beyond the pads as the cap is) over the crate, so it
+        # goes down clear of the walls. As deep as the hand fits: the full drop, else less (the
+        # padded check, as the QP's static rows keep that margin from the crate's walls).
         g = X.translation()
         base = g + (g - cap[:3])
         corners = [cap[:2] + [dx, dy] for dx in (-cap[3], cap[3]) for dy in (-cap[3], cap[3])]
-        y_G = X.rotation().matrix()[:, 1]  # the fingers' axis
-        reach = 0.5 * OPEN[1] + FINGERTIP_M
-        points = np.array(corners + [g[:2], base[:2], (g + reach * y_G)[:2], (g - reach * y_G)[:2]])
-        spots = ReleaseSpots(points.min(axis=0), points.max(axis=0), lo, hi, in_crate)
-        if not spots:  # wider than the crate: centred over it, above everything in it
-            top = max([lo[2], *(c[2] + c[3] for c in in_crate)])
-            centre = 0.5 * (lo[:2] + hi[:2]) - 0.5 * (points.min(axis=0) + points.max(axis=0))
-            spots = [ReleaseSpot(shift=centre, ground_z=top)]
-        static, wp = self.model.static, self.waypoints
-        ignore = wp.Geometries([*st.removed, st.target])
-        best = None  # (fall [m], rank, q_over, q_low)
-        # The best spots, and others spread over the rest (where the hand may reach lower than
-        # over a floor spot by a wall).
-        half = RELEASE_SPOTS_TRIED // 2
-        rest = spots[half:]
-        spread = [rest[k] for k in np.linspace(0, len(rest) - 1, min(half, len(rest))).astype(int)] if rest else []
-        candidates = []
-        for spot in spots[:half] + spread:
-            drop = min(float(cap[2] - cap[3]) - (spot.ground_z + clearance),
-                       float(tip.translation()[2]) - (spot.ground_z + 2.0 * clearance))  # fmt: skip
-            if drop <= 0.005 and np.linalg.norm(spot.shift) < 0.01:
-                return None  # low enough where it is
-            drop = max(drop, 0.0)
-            q_over, ok = self.model.SolveIK(RigidTransform(X.rotation(), g + [*spot.shift, 0.0]), q_cmd,
-                                            position_tolerance=0.002, angle_tolerance=0.05)  # fmt: skip
-            if ok:
-                candidates.append((spot, drop, q_over))
-        # As deep as the hand fits at each: the way down checked with the paths' padding, and the
-        # hand kept RELEASE_WALL_M from the walls at the bottom (a spot by a wall pressed the
-        # hand on it under tracking error); where no spot allows that, the padding alone.
-        for wall in (RELEASE_WALL_M, 0.0):
-            for rank, (spot, drop, q_over) in enumerate(candidates):
-                for fraction in (1.0, 0.8, 0.6, 0.4, 0.2):
-                    fall = (1.0 - fraction) * drop
-                    if best is not None and fall >= best[0] - 1e-3:
-                        break  # no lower than the best spot's
-                    X_low = RigidTransform(X.rotation(), g + [*spot.shift, -fraction * drop])
-                    q_low, ok = self.model.SolveIK(X_low, q_over, position_tolerance=0.002, angle_tolerance=0.05)
-                    if not ok or (wall > 0 and self.model.MinDistance(q_low, ignore_geometries=ignore) < wall):
-                        continue
-                    with static.Ignoring(wp.Bodies([*st.removed, st.target])):
-                        if static.SplineFree(np.stack([q_cmd, q_over, q_low]), 0.006):
-                            best = (fall, rank, q_over, q_low)
-                            break
-            if best is not None:
-                break
-        # The spot where the mushroom falls least (its lowest point `release_clearance` above
-        # the ground there when the hand reaches down all the way).
-        return None if best is None else (best[2], best[3])
+        points = np.array(corners + [g[:2], base[:2]])
+        shift = 0.5 * (lo[:2] + hi[:2]) - 0.5 * (points.min(axis=0) + points.max(axis=0))
+        q_over, ok = self.model.SolveIK(RigidTransform(X.rotation(), g + [shift[0], shift[1], 0.0]), q_cmd,
+                                        position_tolerance=0.002, angle_tolerance=0.05)  # fmt: skip
+        if not ok:
+            return None
+        for fraction in (1.0, 0.8, 0.6, 0.4, 0.2):
+            X_low = RigidTransform(X.rotation(), g + [shift[0], shift[1], -fraction * drop])
+            q_low, ok = self.model.SolveIK(X_low, q_over, position_tolerance=0.002, angle_tolerance=0.05)
+            if not ok:
+                continue
+            with static.Ignoring(wp.Bodies([*st.removed, st.target])):
+                if static.SplineFree(np.stack([q_cmd, q_over, q_low]), 0.006):
+                    return q_over, q_low
+        return None
 
     # ------------------------------------------------------------------ tick
     def Step(self, previous: PlannerState, obs: Observation) -> PlannerState:
