@@ -105,6 +105,11 @@ def test_compacting_leaves_other_messages_alone():
     assert CompactReplayHtml(page) == page
 
 
+# Heavy and load-sensitive: with both cores busy, headless Chromium's software GL wrote no
+# screenshot in four 90 s attempts (reproduced with two busy loops beside it; it takes 30 s on
+# a quiet machine). The overlays and the animation are checked in the default run by the DOM
+# probe below; the pixels with `make test-slow`.
+@pytest.mark.slow
 def test_chromium_renders_the_replay(replay):
     out, _ = replay
     shot = out / "shot.png"
