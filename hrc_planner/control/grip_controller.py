@@ -10,10 +10,11 @@ kp x closing_speed [N/s] while the finger is almost still, and the squeeze settl
 min(grip force, force_limit) with no impact overshoot. The output never exceeds that value in
 the closing direction, nor `force_limit` in either direction.
 
-Opening, the reference moves outward at `opening_speed` (the hand's speed again) from where the
-fingers are. A step to the open width would throw the fingers open at over 1.5 m/s (30 N on
-15 g), and the pads leaving a held stipe that fast kick it: a mushroom let go over the crate
-left the hand at 1.1 m/s and was bruised where it landed.
+Told to open (close = 0), the reference moves from where the fingers are toward the set opening
+at `opening_speed` (the hand's speed again), outward or, pre-setting a narrower jaw, inward. A
+step to the open width would throw the fingers open at over 1.5 m/s (30 N on 15 g), and the
+pads leaving a held stipe that fast kick it: a mushroom let go over the crate left the hand at
+1.1 m/s and was bruised where it landed.
 
 The reference is discrete state, updated every `period` (the plant's time step), and the PD
 force is computed from the state at the start of each plant step: an explicit loop, stable at
@@ -47,7 +48,7 @@ class ForceLimitedGripper(LeafSystem):
         period: reference update period [s] (the plant's time step).
         kp, kd: finger PD gains [N/m], [N s/m] (opening and closing).
         closing_speed: speed of the closing reference [m/s].
-        opening_speed: speed of the opening reference [m/s].
+        opening_speed: speed of the reference toward the set opening when not closing [m/s].
         finger_mass: each finger's mass [kg]; given, the gains are checked for the period.
 
     Input ports:

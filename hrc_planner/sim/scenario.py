@@ -248,7 +248,7 @@ class ControllerConfig:
     finger_kp: float = 2000.0
     finger_kd: float = 6.0
     closing_speed: float = 0.05  # speed of the closing reference [m/s]
-    opening_speed: float = 0.05  # speed of the opening reference [m/s] (a step kicks a held stipe)
+    opening_speed: float = 0.05  # speed of the reference toward the set opening [m/s] (a step kicks a held stipe)
     # Inverse-dynamics feed-forward of the planned arm acceleration, added to the PD torques.
     feedforward: bool = True
 
