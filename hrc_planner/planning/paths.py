@@ -257,10 +257,10 @@ class PathPlanner:
         ss.setStateValidityChecker(lambda s: st.ConfigFree(vec(s), fingers))
         # A measured start a hair past a joint limit (tracking error) is outside OMPL's bounds and
         # would end the search at once: the tree starts from it clipped to the limits.
-        q_start_in = np.clip(q_start, self.q_lower, self.q_upper)
+        q_start_in, q_goal_in = (np.clip(q, self.q_lower, self.q_upper) for q in (q_start, q_goal))
         start, goal = space.allocState(), space.allocState()
         for i in range(n):
-            start[i], goal[i] = float(q_start_in[i]), float(np.clip(q_goal[i], self.q_lower[i], self.q_upper[i]))
+            start[i], goal[i] = float(q_start_in[i]), float(q_goal_in[i])
         ss.setStartAndGoalStates(start, goal)
         ss.setPlanner(og.RRTConnect(si))
         # Ends after a number of edge checks (the same on any machine); the time limit is only a

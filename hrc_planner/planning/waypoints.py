@@ -92,7 +92,8 @@ class Waypoints:
             # Loaded with the planner, not at the first reference of a run: importing toppra
             # (it loads matplotlib) takes seconds.
             import toppra  # noqa: F401
-        # Collision-free paths; blocked straight edges detour through home or the hub before any search.
+        # Collision-free paths; a blocked straight edge takes the faster of a detour through home or
+        # the hub and the searches' paths (planning/paths.py).
         self.paths = PathPlanner(model.static, model.q_lower, model.q_upper, model.path_config,
                                  via=_Distinct([self.q_home, self.q_hub]), speeds=model.v_max)  # fmt: skip
         # From a start inside the padding (the pull-out's end by a neighbour, a grasp by a bag):
@@ -121,19 +122,15 @@ class Waypoints:
         between_fingers = self.Bodies([between])
         result = self.paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore, between_fingers=between_fingers)
         if result.waypoints is None and result.method == "start_in_collision":
-            # Inside the padding (at a grasp, by a bag): the straight edge to the goal when that
-            # touches nothing, else a path planned against the scene itself (the QP's hard
-            # static rows keep the margin again once out). Without this a carry could wait
-            # for as long as the neighbour stays on its bag (19 s, seed 8).
-            with self.model.contact.Ignoring(ignore, between_fingers):
-                if self.model.contact.SplineFree(np.stack([q_a, q_b]), fingers):
-                    result.waypoints, result.method = np.stack([q_a, q_b]), "straight_from_padding"
-            if result.waypoints is None:
-                unpadded = self.unpadded_paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore,
-                                                    between_fingers=between_fingers)  # fmt: skip
-                result.ms += unpadded.ms
-                if unpadded.waypoints is not None:
-                    result.waypoints, result.method = unpadded.waypoints, f"{unpadded.method}_from_padding"
+            # Inside the padding (at a grasp, by a bag): a path planned against the scene itself,
+            # the straight edge first when that touches nothing (the QP's hard static rows keep
+            # the margin again once out). Without this a carry could wait for as long as the
+            # neighbour stays on its bag (19 s, seed 8).
+            unpadded = self.unpadded_paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore,
+                                                between_fingers=between_fingers)  # fmt: skip
+            result.ms += unpadded.ms
+            if unpadded.waypoints is not None:
+                result.waypoints, result.method = unpadded.waypoints, f"{unpadded.method}_from_padding"
         if stats is not None:
             stats.path_queries += 1
             stats.path_ms += result.ms
