@@ -96,6 +96,32 @@ def test_scale_factors_scale_the_limits(backend):
     assert tt.duration == pytest.approx(_BangBangTime(1.0, 1.0, 2.5), rel=5e-3)  # 1.4 s
 
 
+def test_segment_scales_slow_the_flagged_segment_only():
+    """1 rad at 2 rad/s, then 0.2 rad at a quarter of it (10 rad/s^2): accelerate 0.2 s, cruise
+    0.6125 rad, brake to 0.5 rad/s over 0.1875 rad (0.15 s) before the knot, 0.1875 rad at
+    0.5 rad/s, brake to rest over 0.0125 rad (0.05 s): 1.08125 s."""
+    config = TimingConfig([2.0], [10.0], backend="toppra")
+    waypoints = [[0.0], [1.0], [1.2]]
+    tt = TimeParameterizePath(waypoints, config, segment_scales=[1.0, 0.25])
+    assert tt.duration == pytest.approx(0.2 + 0.30625 + 0.15 + 0.375 + 0.05, rel=1e-2)
+    q, qd = tt.sample(np.linspace(0.0, tt.duration, 4001))
+    assert np.max(np.abs(qd[q[:, 0] >= 1.0 + 1e-9, 0])) <= 0.5 * 1.01  # slow past the knot
+    assert np.max(np.abs(qd[:, 0])) == pytest.approx(2.0, rel=1e-2)  # full speed before it
+    _, _, v_ratio, a_ratio = _DenseRatios(tt, config)
+    assert v_ratio <= 1.01 and a_ratio <= 1.01
+    # All ones: the plain solve; a repeated waypoint merges its segment's factor.
+    plain = TimeParameterizePath(waypoints, config).duration
+    assert TimeParameterizePath(waypoints, config, segment_scales=[1.0, 1.0]).duration == pytest.approx(plain, rel=1e-3)
+    merged = TimeParameterizePath([[0.0], [1.0], [1.0], [1.2]], config, segment_scales=[1.0, 0.25, 0.25])
+    assert merged.duration == pytest.approx(tt.duration, rel=1e-3)
+    # Drake's Toppra has no varying limit: the smallest factor on the whole path.
+    drake = TimeParameterizePath(waypoints, TimingConfig([2.0], [10.0], backend="drake"), segment_scales=[1.0, 0.25])
+    assert drake.duration == pytest.approx(_BangBangTime(1.2, 0.5, 10.0), rel=5e-3)  # 2.45 s
+    for bad in ([1.0], [1.0, 0.0], [1.0, 1.5], [1.0, float("nan")]):
+        with pytest.raises(ValueError, match="segment_scales"):
+            TimeParameterizePath(waypoints, config, segment_scales=bad)
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("seed", [0, 1, 3])
 def test_random_panda_paths_respect_limits_and_endpoints(backend, seed):

@@ -290,6 +290,13 @@ def _MakeJointOnlyPlant(n: int) -> MultibodyPlant:
     return plant
 
 
+def _KeptWaypoints(waypoints: np.ndarray) -> np.ndarray:
+    """Mask [K] of the waypoints a path keeps: consecutive repeats merged into the first."""
+    d = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
+    scale = max(1.0, float(np.max(np.abs(waypoints))))
+    return np.concatenate([[True], d > 1e-9 * scale])
+
+
 def FitJointPath(waypoints: np.ndarray) -> tuple[Optional[PiecewisePolynomial], np.ndarray]:
     """Fits the geometric path through joint waypoints.
 
@@ -306,10 +313,7 @@ def FitJointPath(waypoints: np.ndarray) -> tuple[Optional[PiecewisePolynomial], 
         (path q(s) [n x 1] or None when all waypoints coincide, knots s_k [K'] of the kept
         waypoints).
     """
-    d = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
-    scale = max(1.0, float(np.max(np.abs(waypoints))))
-    keep = np.concatenate([[True], d > 1e-9 * scale])
-    wp = waypoints[keep]
+    wp = waypoints[_KeptWaypoints(waypoints)]
     if wp.shape[0] < 2:
         return None, np.zeros(1)
     knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
@@ -355,8 +359,10 @@ def _SolveDrake(path, grid, config, vmax, amax, plant, frame) -> np.ndarray:
     return np.maximum(sd, 0.0)
 
 
-def _SolveToppraPackage(knots, waypoints, grid, config, vmax, amax, plant, context, frame):
-    """Path velocities s_dot [N+1] at the grid points, by the toppra package."""
+def _SolveToppraPackage(knots, waypoints, grid, config, vmax, amax, plant, context, frame, scales=None):
+    """Path velocities s_dot [N+1] at the grid points, by the toppra package. `scales` [K-1]
+    (per kept-waypoint segment) multiply the velocity limits there; at a knot the smaller of
+    its two segments' holds."""
     import toppra as ta
     import toppra.algorithm as algo
     import toppra.constraint as constraint
@@ -368,21 +374,28 @@ def _SolveToppraPackage(knots, waypoints, grid, config, vmax, amax, plant, conte
             amax, discretization_scheme=constraint.DiscretizationType.Interpolation
         ),
     ]
-    if frame is not None:
+    varying = scales is not None and bool(np.any(np.asarray(scales) < 1.0))
+    if frame is not None or varying:
         cap = config.cartesian_speed_limit
-        world = plant.world_frame()
+        world = None if plant is None else plant.world_frame()
 
         def vlim_func(s):
-            plant.SetPositions(context, ta_path(s))
-            qs = ta_path(s, 1)
-            J = plant.CalcJacobianTranslationalVelocity(
-                context, JacobianWrtVariable.kQDot, frame, np.zeros(3), world, world
-            )
-            speed = float(np.linalg.norm(J @ qs))  # frame speed per unit s_dot, m
             bound = vmax.copy()
-            active = np.abs(qs) > 1e-9 * max(1e-12, float(np.max(np.abs(qs))))
-            if speed > 0:
-                bound[active] = np.minimum(vmax[active], cap * np.abs(qs[active]) / speed)
+            if varying:
+                tol = 1e-9 * max(1.0, float(knots[-1]))
+                lo = int(np.clip(np.searchsorted(knots, s - tol, side="right") - 1, 0, len(scales) - 1))
+                hi = int(np.clip(np.searchsorted(knots, s + tol, side="right") - 1, 0, len(scales) - 1))
+                bound = bound * float(min(scales[lo], scales[hi]))
+            if frame is not None:
+                plant.SetPositions(context, ta_path(s))
+                qs = ta_path(s, 1)
+                J = plant.CalcJacobianTranslationalVelocity(
+                    context, JacobianWrtVariable.kQDot, frame, np.zeros(3), world, world
+                )
+                speed = float(np.linalg.norm(J @ qs))  # frame speed per unit s_dot, m
+                active = np.abs(qs) > 1e-9 * max(1e-12, float(np.max(np.abs(qs))))
+                if speed > 0:
+                    bound[active] = np.minimum(bound[active], cap * np.abs(qs[active]) / speed)
             return np.column_stack([-bound, bound])
 
         constraints.append(constraint.JointVelocityConstraintVarying(vlim_func))
@@ -447,6 +460,7 @@ def TimeParameterizePath(
     *,
     plant: Optional[MultibodyPlant] = None,
     plant_context=None,
+    segment_scales=None,
 ) -> TimedTrajectory:
     """Fits a smooth path through joint waypoints and times it time-optimally.
 
@@ -458,6 +472,12 @@ def TimeParameterizePath(
         plant_context: a context of ``plant`` that positions are written into to evaluate
             the Cartesian cap (a fresh default context when None; Drake's Toppra keeps its
             own for the solve).
+        segment_scales: optional [K-1] factors in (0, 1] on the velocity limits between
+            waypoints k and k+1 (fast in free space, slow for the last centimetres at a stipe).
+            The toppra backend enforces them along the path (at a waypoint the smaller of its
+            two segments' holds); Drake's Toppra has no varying joint limit, so that backend
+            uses the smallest factor on the whole path. The verification after the solve uses
+            the unscaled limits: the factors are a choice, not the arm's limits.
 
     Returns:
         The TimedTrajectory. A single waypoint, or waypoints that all coincide, give a
@@ -477,6 +497,11 @@ def TimeParameterizePath(
         raise ValueError(f"waypoints must be [K >= 1, n={n}], got {np.shape(waypoints)}")
     if not np.all(np.isfinite(wp)):
         raise ValueError("waypoints contain NaN or inf")
+    scales = None
+    if segment_scales is not None:
+        scales = np.asarray(segment_scales, dtype=float).ravel()
+        if scales.size != max(wp.shape[0] - 1, 0) or not np.all((scales > 0) & (scales <= 1)):
+            raise ValueError(f"segment_scales must be [K-1={wp.shape[0] - 1}] in (0, 1], got {np.asarray(segment_scales).tolist()}")
 
     frame = None
     if config.cartesian_speed_limit is not None:
@@ -496,6 +521,13 @@ def TimeParameterizePath(
 
     grid = _GridPoints(path, config)
     vmax = config.scaled_velocity_limits()
+    knot_scales = None
+    if scales is not None and scales.size:
+        # Per kept segment: the smallest factor of the given segments it merges.
+        idx = np.flatnonzero(_KeptWaypoints(wp))
+        knot_scales = np.array([scales[a:b].min() for a, b in zip(idx[:-1], idx[1:])])
+        # Its boundaries in the grid, so the change of limit falls on a grid point.
+        grid = np.union1d(grid, knots)
     amax = config.scaled_acceleration_limits()
     path_d1, path_d2 = path.MakeDerivative(1), path.MakeDerivative(2)
     check_context = None
@@ -509,10 +541,11 @@ def TimeParameterizePath(
     refinements = 0
     while True:
         if config.backend == "drake":
-            sd = _SolveDrake(path, grid, config, vmax, amax, toppra_plant, frame)
+            v_drake = vmax if knot_scales is None else vmax * float(knot_scales.min())
+            sd = _SolveDrake(path, grid, config, v_drake, amax, toppra_plant, frame)
         else:
             sd = _SolveToppraPackage(
-                knots, wp_kept, grid, config, vmax, amax, plant, check_context, frame
+                knots, wp_kept, grid, config, vmax, amax, plant, check_context, frame, knot_scales
             )
         if np.any(sd[:-1] + sd[1:] <= 0):
             raise RuntimeError("TOPP-RA returned a zero path velocity inside the path")
