@@ -54,6 +54,14 @@ class FakeWaypoints:
         self.references.append((np.asarray(waypoints), slow))
         return Line(waypoints)
 
+    def DescendReference(self, waypoints):
+        self.references.append((np.asarray(waypoints), "descend"))  # slow for its last stretch
+        return Line(waypoints)
+
+    def PullOutReference(self, waypoints):
+        self.references.append((np.asarray(waypoints), "pull_out"))  # slow for its first stretch
+        return Line(waypoints)
+
     def Geometries(self, mushrooms):
         return frozenset(m for m in mushrooms if m is not None)
 
@@ -128,7 +136,7 @@ def test_a_pick_goes_through_every_phase_with_the_preset_grip():
     assert st.mode == Mode.APPROACH and st.gripper == (0.0, 0.03, 0.0)  # pre-set before it arrives
     q = Finish(st)
     StepTask(core, st, Obs(1.0, q, status), q)
-    assert st.mode == Mode.DESCEND and core.waypoints.references[-1][1]  # the descend is slow
+    assert st.mode == Mode.DESCEND and core.waypoints.references[-1][1] == "descend"  # slow at the stipe
     q = Finish(st)
     StepTask(core, st, Obs(2.0, q, status), q)
     assert st.mode == Mode.GRIP and st.gripper == (1.0, 0.03, 17.0)
@@ -143,8 +151,14 @@ def test_a_pick_goes_through_every_phase_with_the_preset_grip():
     q = Finish(st)
     StepTask(core, st, Obs(5.0, q, [HELD]), q)
     assert st.mode == Mode.RELEASE and st.gripper[0] == 0.0 and st.detach_request is None
+    released = dataclasses.replace(st)
+    # The next target is chosen on the tick the release ends (not one tick later, from IDLE).
     StepTask(core, st, Obs(5.6, q, [HELD]), q)
-    assert st.mode == Mode.IDLE and st.target is None and st.target_plan is None
+    assert st.mode == Mode.APPROACH and st.mode_start == 5.6 and st.gripper == (0.0, 0.08, 0.0)
+    # With nothing to choose the arm waits in IDLE.
+    core.strategy.plan = None
+    StepTask(core, released, Obs(5.6, q, [HELD]), q)
+    assert released.mode == Mode.IDLE and released.target is None and released.target_plan is None
 
 
 def test_once_the_stipe_is_off_the_grip_eases_to_the_carry_force():
@@ -250,8 +264,8 @@ def test_phase_references_from_the_commanded_state():
     core = FakeCore(PlannerConfig(), Chooses())
     tp = Waypoint()
     q = np.full(N, 0.1)
-    for mode, end, slow in ((Mode.APPROACH, tp.q_pre, False), (Mode.DESCEND, tp.descend[-1], True),
-                            (Mode.DETACH, tp.lift[-1], True), (Mode.CARRY, Q_DROP, False)):  # fmt: skip
+    for mode, end, slow in ((Mode.APPROACH, tp.q_pre, False), (Mode.DESCEND, tp.descend[-1], "descend"),
+                            (Mode.DETACH, tp.lift[-1], "pull_out"), (Mode.CARRY, Q_DROP, False)):  # fmt: skip
         ref = PhaseReference(core, PlannerState(mode=mode, target=0, target_plan=tp), q)
         np.testing.assert_allclose(ref.value(0.0), q)
         np.testing.assert_allclose(ref.value(ref.duration), end)

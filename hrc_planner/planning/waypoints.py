@@ -23,16 +23,21 @@ from hrc_planner.planning.timing import TimedTrajectory, TimeParameterizePath, T
 from hrc_planner.planning.types import TargetPlan
 
 _log = logging.getLogger(__name__)
+# The straight approach's last stretch, as a fraction of the stand-off (27 mm of 90): where the
+# stipe comes between the open pads, at the slow speed; the rest of it at free-space speed.
+STIPE_SEGMENT_FRACTION = 0.3
 
 
 def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingConfig, TimingConfig]:
-    """The TOPP-RA configs of the free-space phases and of the slow ones (descend, pull-out).
+    """The TOPP-RA configs of the free-space phases and of the slow stretches at a stipe.
 
-    Free space at 85 % of the joint speeds and 60 % of their accelerations (the QP, which tracks
-    the reference at the full limits, keeps a margin to catch up after a slowed tick, and the
-    arm's tracking error stays within the paths' padding: at 95 % and 85 % the arm touched the
-    shelf on the way to a pre-grasp); the straight moves at the stipe at 25 % and 60 % (a pad
-    that meets a stipe off its grasp point meets it slowly)."""
+    Free space at 85 % of the joint speeds and 90 % of their accelerations: the QP, which tracks
+    the reference at the full limits, keeps a margin to catch up after a slowed tick (at 95 %
+    of the speeds the arm touched the shelf on the way to a pre-grasp). At the full
+    accelerations the arm's tracking error stayed under 0.01 rad (seed 0, 60 s: 0.008 rad at
+    most), well inside the paths' padding. The stretches at the stipe (the last part of
+    the straight approach, the break-away) at 25 % of the speeds, 60 % of the accelerations (a
+    pad that meets a stipe off its grasp point meets it slowly)."""
     s = settings
 
     def timing(velocity_fraction: float, acceleration_fraction: float) -> TimingConfig:
@@ -43,7 +48,7 @@ def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingCo
             backend=s.timing_backend, grid_points=60,
         )  # fmt: skip
 
-    return timing(0.85, 0.6), timing(0.25, 0.6)
+    return timing(0.85, 0.9), timing(0.25, 0.6)
 
 
 def _Union(per_mushroom: Sequence[frozenset], mushrooms) -> frozenset:
@@ -138,8 +143,30 @@ class Waypoints:
             stats.path_failures += int(result.waypoints is None)
         return result.waypoints
 
-    def Reference(self, waypoints: np.ndarray, slow: bool = False) -> TimedTrajectory:
-        return TimeParameterizePath(waypoints, self.slow_timing if slow else self.timing)
+    def Reference(self, waypoints: np.ndarray, slow: bool = False, slow_segments=None) -> TimedTrajectory:
+        """The waypoints [K, n] timed by TOPP-RA: at the free-space limits, or all at the slow ones
+        (`slow`), or at the free-space limits but for the segments flagged in `slow_segments`
+        [K-1], which keep the slow speed (the acceleration limit stays the free-space one)."""
+        if slow_segments is None:
+            return TimeParameterizePath(waypoints, self.slow_timing if slow else self.timing)
+        ratio = min(1.0, self.slow_timing.velocity_scale / self.timing.velocity_scale)
+        scales = [ratio if flag else 1.0 for flag in slow_segments]
+        return TimeParameterizePath(waypoints, self.timing, segment_scales=scales)
+
+    def DescendReference(self, waypoints: np.ndarray) -> TimedTrajectory:
+        """The straight approach [K, n] (pre-grasp ... grasp): at the free-space limits but for its
+        last segment, the last `STIPE_SEGMENT_FRACTION` of the stand-off, where the stipe comes
+        between the pads, at the slow speed."""
+        if len(waypoints) < 2:
+            return self.Reference(waypoints, slow=True)
+        return self.Reference(waypoints, slow_segments=[False] * (len(waypoints) - 2) + [True])
+
+    def PullOutReference(self, waypoints: np.ndarray) -> TimedTrajectory:
+        """The pull-out [K, n] (grasp, along the stipe, up and out): its first segment, in which the
+        stipe breaks away from its bag, at the slow speed, the rest at the free-space limits."""
+        if len(waypoints) < 2:
+            return self.Reference(waypoints, slow=True)
+        return self.Reference(waypoints, slow_segments=[True] + [False] * (len(waypoints) - 2))
 
     def Geometries(self, mushrooms) -> frozenset:
         """The planning-model geometries of the given mushroom ids."""
@@ -201,7 +228,7 @@ class Waypoints:
             return None
         # Back out along the approach axis; twice the static margin away from the stipe.
         descend = []
-        for f in (1.0, 0.6, 0.3, 0.0):
+        for f in (1.0, 0.6, STIPE_SEGMENT_FRACTION, 0.0):
             X = RigidTransform(R, p - f * s.pregrasp_distance * z)
             q, ok = solve(
                 X, descend[-1] if descend else q_grasp, s.static_margin * (2.0 if f > 0.5 else 1.0),
@@ -225,7 +252,7 @@ class Waypoints:
         descend = np.array(descend)
         if not self._EdgesFree(descend, np.array(lift), opening, target, removed):
             return None
-        descend_s = self.Reference(descend, slow=True).duration
+        descend_s = self.DescendReference(descend).duration
         return TargetPlan(descend[0], descend, np.array(lift), opening, X_WG, descend_s)
 
     def TravelTime(self, q_a: np.ndarray, q_b: np.ndarray) -> float:
