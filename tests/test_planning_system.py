@@ -316,3 +316,38 @@ def test_the_arm_keeps_to_its_pull_out_with_the_stipe_between_the_pads(model, mo
         assert deviation < 0.005, deviation
     else:
         assert deviation > 0.03, deviation  # pushed away from the hand
+
+
+def test_the_straight_approach_is_slow_only_where_the_stipe_comes_between_the_pads(model):
+    """A grasp's straight approach runs at free-space speed to the last `STIPE_SEGMENT_FRACTION`
+    of the stand-off and at the slow speed from there; the pull-out is slow while the stipe
+    breaks away (its first segment) and fast after. Both are shorter than at the slow speed
+    throughout."""
+    from hrc_planner.planning.waypoints import STIPE_SEGMENT_FRACTION
+
+    wp = MakePlanner(model).core.waypoints
+    R = RotationMatrix.MakeFromOneVector([0.0, 1.0, -0.3], 2)
+    X = RigidTransform(R, model.X_WG(Q_HOME).translation() + [0.1, 0.25, -0.15])
+    plan, _ = wp.ForMushroom(0, [GraspCandidate(X, 0.03, 1.0, 0)], Q_HOME)
+    assert plan is not None
+    slow = wp.slow_timing.scaled_velocity_limits()
+
+    def speeds(reference, keep):
+        """Largest joint speed / slow limit over the samples whose gripper position passes `keep`."""
+        t = np.linspace(0.0, reference.duration, 400)
+        q, qd = reference.sample(t)
+        inside = np.array([keep(model.X_WG(qk).translation()) for qk in q])
+        ratio = np.max(np.abs(qd) / slow, axis=1)
+        return ratio[inside].max(), ratio[~inside].max()
+
+    descend = wp.DescendReference(plan.descend)
+    p_grasp = X.translation()
+    stretch = STIPE_SEGMENT_FRACTION * wp.settings.pregrasp_distance
+    near, far = speeds(descend, lambda p: np.linalg.norm(p - p_grasp) < stretch - 0.002)
+    assert near <= 1.02 and far > 1.2, (near, far)  # short moves: the accelerations cap the rest
+    assert descend.duration < 0.8 * wp.Reference(plan.descend, slow=True).duration
+    assert plan.descend_s == pytest.approx(descend.duration)
+    pull = wp.PullOutReference(plan.lift)
+    p_mid = model.X_WG(plan.lift[1]).translation()
+    first, rest = speeds(pull, lambda p: np.linalg.norm(p - p_grasp) < np.linalg.norm(p_mid - p_grasp) - 0.002)
+    assert first <= 1.02 and rest > 1.2, (first, rest)
