@@ -151,14 +151,8 @@ def test_a_pick_goes_through_every_phase_with_the_preset_grip():
     q = Finish(st)
     StepTask(core, st, Obs(5.0, q, [HELD]), q)
     assert st.mode == Mode.RELEASE and st.gripper[0] == 0.0 and st.detach_request is None
-    released = dataclasses.replace(st)
-    # The next target is chosen on the tick the release ends (not one tick later, from IDLE).
     StepTask(core, st, Obs(5.6, q, [HELD]), q)
-    assert st.mode == Mode.APPROACH and st.mode_start == 5.6 and st.gripper == (0.0, 0.08, 0.0)
-    # With nothing to choose the arm waits in IDLE.
-    core.strategy.plan = None
-    StepTask(core, released, Obs(5.6, q, [HELD]), q)
-    assert released.mode == Mode.IDLE and released.target is None and released.target_plan is None
+    assert st.mode == Mode.IDLE and st.target is None and st.target_plan is None
 
 
 def test_once_the_stipe_is_off_the_grip_eases_to_the_carry_force():

@@ -130,7 +130,6 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
 
     if st.mode == Mode.APPROACH and tp is not None and st.reference is not None and st.tau >= 0.5 * st.reference.duration:
         st.gripper = (0.0, min(tp.opening, 0.08), 0.0)  # pre-configured before the arm arrives
-    entered = st.mode
     keep_plan = None
     if st.mode in (Mode.APPROACH, Mode.DESCEND):
         keep_plan = strategy.GiveUp(core, st, obs)
@@ -191,12 +190,6 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         SetMode(st, Mode.IDLE, t)
     elif st.mode == Mode.RETREAT and st.reselect and strategy.reselect_on_retreat:
         choice = strategy.Choose(core, st, obs, q_cmd, reselect=True)
-        if choice is not None:
-            start(choice)
-    if st.mode == Mode.IDLE and entered != Mode.IDLE and s.enabled:
-        # The next target is chosen on the tick the last phase ended, not one tick later.
-        st.gripper = OPEN
-        choice = strategy.Choose(core, st, obs, q_cmd)
         if choice is not None:
             start(choice)
     if (st.mode in (Mode.DETACH, Mode.CARRY, Mode.LOWER) and target is not None and core.carry_forces is not None
