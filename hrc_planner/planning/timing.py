@@ -535,13 +535,13 @@ def TimeParameterizePath(
         check_context = plant_context if plant_context is not None else plant.CreateDefaultContext()
     if config.backend == "drake":
         toppra_plant = plant if plant is not None else _MakeJointOnlyPlant(n)
+        v_drake = vmax if knot_scales is None else vmax * float(knot_scales.min())
     else:
         wp_kept = np.asarray(path.vector_values(knots)).T
 
     refinements = 0
     while True:
         if config.backend == "drake":
-            v_drake = vmax if knot_scales is None else vmax * float(knot_scales.min())
             sd = _SolveDrake(path, grid, config, v_drake, amax, toppra_plant, frame)
         else:
             sd = _SolveToppraPackage(
