@@ -33,7 +33,7 @@ from hrc_planner.planning.planning_model import PlanningModel
 from hrc_planner.planning.rendezvous import MeetingRate
 from hrc_planner.planning.safety import SeparationMonitor
 from hrc_planner.planning.settings import PlannerConfig
-from hrc_planner.planning.strategies import MakeStrategy, OperatorIntent
+from hrc_planner.planning.strategies import MakeStrategy, OperatorIntent, Rescan
 from hrc_planner.planning.task import PhaseReference, StepTask
 from hrc_planner.planning.types import Mode, MushroomStatus, Observation, Plan, PlannerState
 from hrc_planner.planning.waypoints import Waypoints
@@ -227,7 +227,7 @@ class PlannerCore:
 
         if not st.evading:
             StepTask(self, st, obs, q_cmd)
-        st.removed = st.removed | {m for m, x in enumerate(obs.status) if x != MushroomStatus.ON_BAG}
+        Rescan(st, frozenset(m for m, x in enumerate(obs.status) if x != MushroomStatus.ON_BAG))
         meeting = self.strategy.IsMeeting(st.mode)
         if meeting and operator is not None:
             offsets = self.view.MarginOffsets(np.shape(operator.radius)[-1], True, s.d_safe, s.hand_allowance)

@@ -89,6 +89,25 @@ def OperatorIntent(obs: Observation, prediction, config) -> tuple[Intent, Option
     return best, hand
 
 
+def MarkUnplannable(st: PlannerState, m: int) -> None:
+    """Gives `m` up for want of a clean grasp or free path in today's scene (see `Rescan`)."""
+    st.failed = st.failed | {m}
+    st.unplannable = st.unplannable | {m}
+
+
+def Rescan(st: PlannerState, removed: frozenset) -> None:
+    """Records the mushrooms out of the scene. When one more has left it, the space it took is
+    free: the mushrooms given up as unplannable are tried again, and the cached IK results that
+    found no plan are dropped (the plans found stay valid: free space only grew)."""
+    if removed <= st.removed:
+        return
+    st.removed = st.removed | removed
+    if st.unplannable:
+        st.failed = st.failed - st.unplannable
+        st.unplannable = frozenset()
+        st.ik_cache = {k: v for k, v in st.ik_cache.items() if v is not None}
+
+
 def OperatorTarget(st: PlannerState, intent_probability: float) -> Optional[int]:
     """The mushroom the operator is heading for: the intent's most likely target when it is
     confident enough and the hand is predicted to arrive there (a hand carried along by
@@ -155,7 +174,7 @@ class Independent(Strategy):
         st.diagnostics.task_ms += ms
         if plan is None:
             if not reselect:  # a retreat leaves it to the next IDLE to give the mushroom up
-                st.failed = st.failed | {m}
+                MarkUnplannable(st, m)
             return None
         return m, plan, None
 
@@ -264,7 +283,7 @@ class CoPicking(Strategy):
                                             away_from=arm, accept=clear_of_operator)  # fmt: skip
         st.diagnostics.task_ms += ms
         if tp is None:
-            st.failed = st.failed | {m}
+            MarkUnplannable(st, m)
             return None
         return m, tp, meeting
 

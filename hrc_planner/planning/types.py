@@ -186,6 +186,9 @@ class PlannerState:
     gripper: tuple = (0.0, 0.08, 0.0)  # (close, opening [m], force [N])
     detach_request: Optional[int] = None
     failed: frozenset = frozenset()
+    # Of `failed`, those given up for want of a clean grasp or path: the scene changes as
+    # mushrooms leave it (free space only grows), so they are tried again after each removal.
+    unplannable: frozenset = frozenset()
     last_progress: float = 0.0  # time the reference progress last advanced [s]
     last_prediction: Optional[PredictedMotion] = None  # the newest valid prediction
     last_skeleton: Optional[SkeletonFrame] = None  # the operator's last observed frame
