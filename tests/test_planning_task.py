@@ -387,3 +387,17 @@ def test_a_mushroom_without_a_plan_is_tried_again_once_another_leaves_the_shelf(
     obs = dataclasses.replace(obs, status=np.array([ON_BAG, ON_BAG, TAKEN]))
     m, plan, _ = core.strategy.Choose(core, st, obs, Q_HOME)
     assert m == 0 and plan is not None and core.waypoints.asked == [0, 1, 0]
+
+
+def test_a_timed_phase_ends_on_the_tick_its_time_is_up_despite_rounding():
+    assert 0.7 - 0.4 < 0.3  # in floating point
+    core = FakeCore(PlannerConfig(grip_time_s=0.3, release_time_s=0.3), Chooses(0, Waypoint()))
+    q = Waypoint().descend[-1]
+    st = PlannerState(mode=Mode.GRIP, target=0, target_plan=Waypoint(), mode_start=0.4, gripper=(1.0, 0.03, 9.0))
+    StepTask(core, st, Obs(0.6, q, [ON_BAG]), q)
+    assert st.mode == Mode.GRIP
+    StepTask(core, st, Obs(0.7, q, [ON_BAG]), q)
+    assert st.mode == Mode.DETACH
+    st = PlannerState(mode=Mode.RELEASE, target=0, mode_start=0.4)
+    StepTask(core, st, Obs(0.7, q, [HELD]), q)
+    assert st.mode == Mode.IDLE

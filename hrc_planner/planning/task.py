@@ -23,6 +23,9 @@ OPEN = (0.0, 0.08, 0.0)  # gripper command: open wide, no force
 LOWER_TIMEOUT_S = 3.0  # a lowering held short this long lets go where it is [s]
 CLOSED_FINGER = 0.006  # each finger's position closed on a stipe, for the carry path's checks [m]
 PARK_TOLERANCE_S = 0.5  # IDLE waits where it is when the hub is this close (travel time) [s]
+# Tick times are sums of the tick period: a timed phase ends on the tick its time is up, not one
+# later for rounding (0.30000000000000004 s after a start at 2.4 s is 0.3 s).
+TIME_TOLERANCE_S = 1e-6
 # Phases that move through free space: their reference is a planned path.
 _MOVING = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT)
 
@@ -154,7 +157,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         if let_go:
             st.gripper = (0.0, min(tp.opening, 0.08), 0.0)
             SetMode(st, Mode.RELEASE, t)
-    elif st.mode == Mode.GRIP and t - st.mode_start >= s.grip_time_s:
+    elif st.mode == Mode.GRIP and t - st.mode_start >= s.grip_time_s - TIME_TOLERANCE_S:
         if obs.fingers.sum() < 0.002:  # closed on nothing
             give_up(failed=True)
         else:
@@ -180,7 +183,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
     ):  # at the release pose (or held short of it too long: let go where it is)
         st.gripper = OPEN
         SetMode(st, Mode.RELEASE, t)
-    elif st.mode == Mode.RELEASE and t - st.mode_start >= s.release_time_s:
+    elif st.mode == Mode.RELEASE and t - st.mode_start >= s.release_time_s - TIME_TOLERANCE_S:
         st.target, st.meeting_time = None, None
         if strategy.after_release == Mode.IDLE:
             st.target_plan = None
