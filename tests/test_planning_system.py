@@ -351,3 +351,57 @@ def test_the_straight_approach_is_slow_only_where_the_stipe_comes_between_the_pa
     p_mid = model.X_WG(plan.lift[1]).translation()
     first, rest = speeds(pull, lambda p: np.linalg.norm(p - p_grasp) < np.linalg.norm(p_mid - p_grasp) - 0.002)
     assert first <= 1.02 and rest > 1.2, (first, rest)
+
+
+def _OneMushroomModel(stipe_length: float):
+    """The arm and one shiitake (60 mm cap) welded in front of it, stipe toward the arm's base,
+    its grip point (62 % up the stipe) in easy reach."""
+    import dataclasses
+
+    from hrc_planner.mushroom import MakeShiitakeSdf, MushroomSpec
+
+    probe = PlanningModel(lambda p: M.AddPanda(p).arm, M.PANDA_ARM_JOINTS, M.PANDA_GRASP_FRAME,
+                          finalize_callback=M.ApplyPandaCollisionFilters)  # fmt: skip
+    p_grip = probe.X_WG(Q_HOME).translation() + [0.15, 0.0, -0.1]
+    spec = MushroomSpec(id=0, bag=0, R_WM=RotationMatrix.MakeYRotation(-np.pi / 2).matrix(), p_WM=np.zeros(3),
+                        cap_diameter=0.06, cap_thickness=0.02, stipe_diameter=0.012, stipe_length=stipe_length)  # fmt: skip
+    spec = dataclasses.replace(spec, p_WM=p_grip - (spec.p_WStipe(0.62) - spec.p_WM))
+
+    def add(plant):
+        parser = M.MakeParser(plant)
+        arm = M.AddPanda(plant, parser=parser).arm
+        (instance,) = parser.AddModelsFromString(MakeShiitakeSdf(spec), "sdf")
+        plant.WeldFrames(plant.world_frame(), plant.GetBodyByName("shiitake", instance).body_frame(), spec.X_WM())
+        return arm
+
+    model = PlanningModel(add, M.PANDA_ARM_JOINTS, M.PANDA_GRASP_FRAME, finalize_callback=M.ApplyPandaCollisionFilters)
+    return model, spec
+
+
+@pytest.mark.parametrize("stipe_length, slide", [(0.02, 0.004), (0.045, 0.0)])
+def test_the_pads_keep_clear_of_the_targets_cap_by_sliding_down_its_stipe(stipe_length, slide, monkeypatch):
+    """The edge checks let the fingers touch the target (its stipe goes between the pads). On a
+    short stipe, the pads at the grip point reach up under the cap: the grasp point slides down
+    the stipe until the whole straight approach keeps `TARGET_MARGIN` from the cap (and all but
+    the pads from the stipe); on a long stipe it stays where the grasp source put it."""
+    from hrc_planner.planning import waypoints as W
+    from hrc_planner.planning.timing import FitJointPath
+
+    model, spec = _OneMushroomModel(stipe_length)
+    wp = W.Waypoints(model, PlannerConfig(), Q_HOME, [model.BodyGeometries(spec.name)])
+    assert wp.cap_geometries[0] and wp.stipe_geometries[0] and len(wp.pad_geometries) == 2
+    X = spec.X_WG(0.62)
+    plan, _ = wp.ForMushroom(0, [GraspCandidate(X, 0.024, 1.0, 0)], Q_HOME)
+    assert plan is not None
+    moved = X.translation() - plan.X_WG.translation()
+    assert np.dot(moved, spec.stipe_axis_W) == pytest.approx(slide, abs=1e-9)  # down the stipe, no other way
+    assert np.linalg.norm(moved - slide * spec.stipe_axis_W) < 1e-9
+    path, knots = FitJointPath(plan.descend)
+    fingers = 0.5 * plan.opening
+    for s in np.linspace(0.0, knots[-1], 40):
+        q = path.value(s)[:, 0]
+        assert model.MinDistanceTo(q, wp.cap_geometries[0], fingers=fingers, max_distance=0.05) >= W.TARGET_MARGIN - 5e-4
+    if slide > 0:
+        # At the grip point itself the straight approach comes closer to the cap than the margin.
+        monkeypatch.setattr(W, "GRASP_SLIDES_M", (0.0,))
+        assert wp.ForMushroom(0, [GraspCandidate(X, 0.024, 1.0, 0)], Q_HOME)[0] is None

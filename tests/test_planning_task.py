@@ -346,16 +346,19 @@ def test_a_stipe_that_does_not_come_off_is_let_go_before_the_arm_backs_out_the_w
     np.testing.assert_allclose(waypoints[-1], Q_DROP)
 
 
-def test_a_mushroom_without_a_plan_is_tried_again_once_another_leaves_the_shelf():
+def test_a_mushroom_without_a_plan_is_tried_again_once_a_neighbour_leaves_the_shelf():
     from hrc_planner.grasp.types import GraspCandidate
-    from hrc_planner.planning.strategies import Rescan
+    from hrc_planner.planning.strategies import RESCAN_RADIUS_M, Rescan
     from pydrake.math import RigidTransform
 
-    caps = np.array([[0.3, 0.0, 0.0, 0.03], [0.5, 0.0, 0.0, 0.03], [0.9, 0.0, 0.0, 0.03]])
+    # 0 is blocked by its neighbour 3 (0.15 m away); 2 is far from both.
+    caps = np.array([[0.3, 0.0, 0.0, 0.03], [0.5, 0.0, 0.0, 0.03], [0.9, 0.0, 0.0, 0.03], [0.3, 0.15, 0.0, 0.03]])
+    assert np.linalg.norm(caps[3, :3] - caps[0, :3]) < RESCAN_RADIUS_M < np.linalg.norm(caps[2, :3] - caps[0, :3])
     grasps = [GraspCandidate(RigidTransform(c[:3]), 0.03, 1.0, i) for i, c in enumerate(caps)]
 
     class Blocked(FakeWaypoints):
-        """Mushroom 0 has a plan only once mushroom 2 is out of the scene."""
+        """Mushroom 0 has a plan only once mushroom 3 is out of the scene (cached per mushroom
+        and side, as `Waypoints.ForMushroom` does)."""
 
         def __init__(self):
             super().__init__()
@@ -363,30 +366,30 @@ def test_a_mushroom_without_a_plan_is_tried_again_once_another_leaves_the_shelf(
 
         def ForMushroom(self, m, grasps, q_seed, *, cache=None, removed=frozenset(), **kwargs):
             self.asked.append(m)
-            if cache is not None and m in cache:
-                return cache[m], 0.0
-            plan = Waypoint() if (m != 0 or 2 in removed) else None
+            if cache is not None and (m, None) in cache:
+                return cache[(m, None)], 0.0
+            plan = Waypoint() if (m != 0 or 3 in removed) else None
             if cache is not None:
-                cache[m] = plan
+                cache[(m, None)] = plan
             return plan, 1.0
 
-    core = FakeCore(PlannerConfig(operator_claim_radius=0.2), Independent(), waypoints=Blocked())
+    core = FakeCore(PlannerConfig(operator_claim_radius=0.05), Independent(), waypoints=Blocked())
     core.model = FakeModel()
-    status = np.array([ON_BAG, ON_BAG, ON_BAG])
-    obs = Observation(time=0.0, q=Q_HOME, fingers=np.zeros(2), grasps=grasps, caps=caps, status=status)
+    obs = Observation(time=0.0, q=Q_HOME, fingers=np.zeros(2), grasps=grasps, caps=caps, status=np.array([ON_BAG] * 4))
     st = PlannerState(prediction=None)
     assert core.strategy.Choose(core, st, obs, Q_HOME) is None  # 0 is nearest, but blocked
-    assert st.failed == {0} and st.unplannable == {0} and st.ik_cache == {0: None}
+    assert st.failed == {0} and st.unplannable == {0} and st.ik_cache == {(0, None): None}
     m, plan, _ = core.strategy.Choose(core, st, obs, Q_HOME)
-    assert m == 1  # the next one
-    Rescan(st, frozenset())  # nothing left the shelf: 0 stays given up
-    assert st.failed == {0}
+    assert m == 3  # the next nearest
+    Rescan(st, frozenset(), caps)  # nothing left the shelf
     st.failed = st.failed | {1}  # a failed grip is not forgotten
-    Rescan(st, frozenset({2}))  # the operator took 2
-    assert st.removed == {2} and st.failed == {1} and st.unplannable == frozenset() and 0 not in st.ik_cache
-    obs = dataclasses.replace(obs, status=np.array([ON_BAG, ON_BAG, TAKEN]))
-    m, plan, _ = core.strategy.Choose(core, st, obs, Q_HOME)
-    assert m == 0 and plan is not None and core.waypoints.asked == [0, 1, 0]
+    Rescan(st, frozenset({2}), caps)  # the operator took 2, far away: 0 stays given up
+    assert st.removed == {2} and st.failed == {0, 1} and (0, None) in st.ik_cache
+    Rescan(st, frozenset({2, 3}), caps)  # the robot took 3, next to it
+    assert st.removed == {2, 3} and st.failed == {1} and st.unplannable == frozenset() and (0, None) not in st.ik_cache
+    status = np.array([ON_BAG, ON_BAG, TAKEN, TAKEN])
+    m, plan, _ = core.strategy.Choose(core, st, dataclasses.replace(obs, status=status), Q_HOME)
+    assert m == 0 and plan is not None and core.waypoints.asked == [0, 3, 0]
 
 
 def test_a_timed_phase_ends_on_the_tick_its_time_is_up_despite_rounding():

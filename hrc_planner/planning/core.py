@@ -227,7 +227,7 @@ class PlannerCore:
 
         if not st.evading:
             StepTask(self, st, obs, q_cmd)
-        Rescan(st, frozenset(m for m, x in enumerate(obs.status) if x != MushroomStatus.ON_BAG))
+        Rescan(st, frozenset(m for m, x in enumerate(obs.status) if x != MushroomStatus.ON_BAG), obs.caps)
         meeting = self.strategy.IsMeeting(st.mode)
         if meeting and operator is not None:
             offsets = self.view.MarginOffsets(np.shape(operator.radius)[-1], True, s.d_safe, s.hand_allowance)

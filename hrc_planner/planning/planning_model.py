@@ -81,6 +81,7 @@ class PlanningModel:
         self.p_WBase = plant.GetFrameByName(base_frame, self.robot).CalcPoseInWorld(self.plant_context).translation()
         fingers_q = [plant.GetJointByName(j, self.robot).position_start() for j in finger_joints]
         fingers_b = [plant.GetBodyByName(b, self.robot) for b in finger_bodies]
+        self._finger_q = np.array(fingers_q, dtype=int)
         # Paths keep the padding from the static scene; certified motions must not touch it.
         self.static = StaticChecker(checker, self.q_indices, fingers_q, fingers_b)
         contact = checker.Clone()
@@ -122,8 +123,12 @@ class PlanningModel:
         return len(self.arm_joints)
 
     def SetArm(self, q_arm: np.ndarray, fingers: float | None = None) -> None:
+        """Writes the arm's configuration (and, given, each finger's position [m]) into the
+        model's context."""
         q = self.plant.GetPositions(self.plant_context).copy()
         q[self.q_indices] = q_arm
+        if fingers is not None:
+            q[self._finger_q] = fingers
         self.plant.SetPositions(self.plant_context, q)
 
     def X_WG(self, q_arm: np.ndarray) -> RigidTransform:
@@ -207,6 +212,28 @@ class PlanningModel:
         """Smallest signed distance of any robot-scene or robot-robot pair at q_arm [m]."""
         d, _ = self._Pairs(q_arm, max_distance, frozenset(ignore_geometries), want_gradient=False)
         return float(d.min()) if d.size else max_distance
+
+    def MinDistanceTo(self, q_arm: np.ndarray, geometries, *, fingers: float | None = None,
+                      robot_exclude=frozenset(), max_distance: float = 0.05) -> float:  # fmt: skip
+        """Smallest signed distance between the robot's geometries (less `robot_exclude`) and the
+        given scene `geometries` at q_arm (fingers at `fingers` [m] each, if given) [m];
+        `max_distance` when none is closer."""
+        self.SetArm(q_arm, fingers)
+        query = self.scene_graph.get_query_output_port().Eval(self.sg_context)
+        robot, d = self._robot_geom, max_distance
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(max_distance):
+            a, b = pair.id_A, pair.id_B
+            if (a in geometries and b in robot and b not in robot_exclude) or (
+                b in geometries and a in robot and a not in robot_exclude
+            ):
+                d = min(d, pair.distance)
+        return float(d)
+
+    def GeometriesNamed(self, suffix: str, geometries=None) -> frozenset:
+        """Of `geometries` (default: the robot's), those whose name ends with `suffix`."""
+        inspector = self.scene_graph.model_inspector()
+        pool = self._robot_geom if geometries is None else geometries
+        return frozenset(g for g in pool if inspector.GetName(g).endswith(suffix))
 
     def SolveIK(
         self,

@@ -89,23 +89,38 @@ def OperatorIntent(obs: Observation, prediction, config) -> tuple[Intent, Option
     return best, hand
 
 
+# A mushroom that leaves the shelf frees the space of the grasps within this distance [m] (the
+# hand and its straight approach and pull-out reach about 0.15 m from the stipe).
+RESCAN_RADIUS_M = 0.2
+
+
 def MarkUnplannable(st: PlannerState, m: int) -> None:
     """Gives `m` up for want of a clean grasp or free path in today's scene (see `Rescan`)."""
     st.failed = st.failed | {m}
     st.unplannable = st.unplannable | {m}
 
 
-def Rescan(st: PlannerState, removed: frozenset) -> None:
-    """Records the mushrooms out of the scene. When one more has left it, the space it took is
-    free: the mushrooms given up as unplannable are tried again, and the cached IK results that
-    found no plan are dropped (the plans found stay valid: free space only grew)."""
-    if removed <= st.removed:
+def Rescan(st: PlannerState, removed: frozenset, caps=None) -> None:
+    """Records the mushrooms out of the scene. Where one more has left it, the space it took is
+    free: the mushrooms given up as unplannable within `RESCAN_RADIUS_M` of it (by their caps
+    [N, >=3], all of them when None) are tried again, and their cached IK results dropped (the
+    plans found stay valid: free space only grew). A grasp's waypoints are blocked only near the
+    mushroom, so one that left far away cannot have been in the way."""
+    new = removed - st.removed
+    if not new:
         return
-    st.removed = st.removed | removed
-    if st.unplannable:
-        st.failed = st.failed - st.unplannable
-        st.unplannable = frozenset()
-        st.ik_cache = {k: v for k, v in st.ik_cache.items() if v is not None}
+    st.removed = st.removed | new
+    if not st.unplannable:
+        return
+    retry = set(st.unplannable)
+    if caps is not None:
+        caps = np.asarray(caps, dtype=float)
+        near = lambda a, b: a < len(caps) and b < len(caps) and np.linalg.norm(caps[a, :3] - caps[b, :3]) <= RESCAN_RADIUS_M
+        retry = {m for m in retry if any(near(m, r) for r in new)}
+    if retry:
+        st.failed = st.failed - retry
+        st.unplannable = st.unplannable - retry
+        st.ik_cache = {k: v for k, v in st.ik_cache.items() if not (v is None and k[0] in retry)}
 
 
 def OperatorTarget(st: PlannerState, intent_probability: float) -> Optional[int]:

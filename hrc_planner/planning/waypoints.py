@@ -19,13 +19,20 @@ from hrc_planner.planning.paths import PathPlanner
 from hrc_planner.planning.planning_model import PlanningModel
 from hrc_planner.planning.rendezvous import OrderGraspsAwayFrom
 from hrc_planner.planning.settings import PlannerConfig
-from hrc_planner.planning.timing import TimedTrajectory, TimeParameterizePath, TimingConfig
+from hrc_planner.planning.timing import FitJointPath, TimedTrajectory, TimeParameterizePath, TimingConfig
 from hrc_planner.planning.types import TargetPlan
 
 _log = logging.getLogger(__name__)
 # The straight approach's last stretch, as a fraction of the stand-off (27 mm of 90): where the
 # stipe comes between the open pads, at the slow speed; the rest of it at free-space speed.
 STIPE_SEGMENT_FRACTION = 0.3
+# The hand's clearance to the target's cap (and, but for the pads, its stipe) on the straight
+# approach [m]: the IK's position tolerance (2 mm) and a millimetre more.
+TARGET_MARGIN = 0.003
+# How far a grasp point may slide down its stipe, away from the cap, to give the pads that
+# clearance [m]. Stipes are 20-50 mm long, the point 62 % up: a slide that brings the pads to
+# the bag is refused by the edge checks like any other contact.
+GRASP_SLIDES_M = (0.0, 0.004, 0.008)
 
 
 def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingConfig, TimingConfig]:
@@ -92,6 +99,12 @@ class Waypoints:
         self.q_hub = self.q_home if q_hub is None else np.asarray(q_hub, dtype=float)
         self.mushroom_geometries = [frozenset(g) for g in (mushroom_geometries or [])]
         self.mushroom_bodies = [model.BodiesOf(g) for g in self.mushroom_geometries]
+        # The edge checks let the fingers touch the target (its stipe goes between the pads);
+        # the approach is checked again at the geometries: nothing of the hand may touch its
+        # cap, and only the pads its stipe (models/shiitake: geometries `cap`, `stipe`).
+        self.cap_geometries = [model.GeometriesNamed("::cap", g) for g in self.mushroom_geometries]
+        self.stipe_geometries = [model.GeometriesNamed("::stipe", g) for g in self.mushroom_geometries]
+        self.pad_geometries = model.GeometriesNamed("finger_pad")
         self.timing, self.slow_timing = MakeTimings(model, settings)
         if settings.timing_backend == "toppra":
             # Loaded with the planner, not at the first reference of a run: importing toppra
@@ -184,6 +197,29 @@ class Waypoints:
         with contact.Ignoring(self.Bodies([*removed, target])):
             return len(lift) < 2 or contact.SplineFree(lift, fingers)
 
+    def _ClearOfTarget(self, descend: np.ndarray, opening: float, target: Optional[int],
+                       margin: float = TARGET_MARGIN) -> bool:  # fmt: skip
+        """Along the straight approach's spline, jaws open at `opening`, the hand keeps `margin`
+        from the target's cap, and all of it but the pads from its stipe."""
+        if target is None or not 0 <= target < len(self.cap_geometries):
+            return True
+        cap, stipe = self.cap_geometries[target], self.stipe_geometries[target]
+        if not cap and not stipe:
+            return True
+        path, knots = FitJointPath(np.asarray(descend, dtype=float))
+        samples = [descend[0]] if path is None else [
+            path.value(x)[:, 0] for x in np.linspace(0.0, knots[-1], max(2, int(np.ceil(knots[-1] / 0.01)) + 1))
+        ]  # fmt: skip
+        fingers = 0.5 * min(opening, 0.08)
+        model = self.model
+        for q in samples:
+            if cap and model.MinDistanceTo(q, cap, fingers=fingers, max_distance=margin) < margin:
+                return False
+            if stipe and model.MinDistanceTo(q, stipe, fingers=fingers, robot_exclude=self.pad_geometries,
+                                             max_distance=margin) < margin:  # fmt: skip
+                return False
+        return True
+
     def Grasp(
         self, X_WG: RigidTransform, opening: float, seeds, *, target: Optional[int] = None,
         removed=(), free_yaw=False, with_lift=True, pull_out=None,
@@ -197,8 +233,21 @@ class Waypoints:
 
         IK runs without collision constraints (fast); each solution is then checked against
         the planning scene, and re-solved once with a minimum-distance constraint when it
-        grazes the scene. None when blocked.
+        grazes the scene. Where only the target's own cap is in the way (the pads reach up
+        under it), the grasp point slides down the stipe by `GRASP_SLIDES_M`. None when blocked.
         """
+        out = X_WG.rotation().col(0) if pull_out is None else np.asarray(pull_out, dtype=float)
+        for slide in GRASP_SLIDES_M:
+            X = RigidTransform(X_WG.rotation(), X_WG.translation() - slide * out)
+            plan, under_cap = self._GraspAt(X, opening, seeds, target=target, removed=removed, free_yaw=free_yaw,
+                                            with_lift=with_lift, pull_out=pull_out)  # fmt: skip
+            if plan is not None or not under_cap:
+                return plan
+        return None
+
+    def _GraspAt(self, X_WG, opening, seeds, *, target, removed, free_yaw, with_lift, pull_out):
+        """`Grasp` at exactly X_WG: (the plan or None, whether only the target's clearance
+        failed)."""
         s = self.settings
         model = self.model
         extra = dict(free_yaw=True, angle_tolerance=0.05) if free_yaw else {}
@@ -225,7 +274,7 @@ class Waypoints:
                 q_grasp = q
                 break
         if q_grasp is None:
-            return None
+            return None, False
         # Back out along the approach axis; twice the static margin away from the stipe.
         descend = []
         for f in (1.0, 0.6, STIPE_SEGMENT_FRACTION, 0.0):
@@ -235,7 +284,7 @@ class Waypoints:
                 position_tolerance=0.002,
             )  # fmt: skip
             if not ok:
-                return None
+                return None, False
             descend.append(q)
         lift = [descend[-1]]
         if with_lift:
@@ -247,13 +296,15 @@ class Waypoints:
                                       (s.lift_distance * out + np.array([0.0, 0.0, 0.03]), 0.15)):  # fmt: skip
                 q, ok = solve(RigidTransform(R, p + offset), lift[-1], angle_tolerance=tolerance)
                 if not ok:
-                    return None
+                    return None, False
                 lift.append(q)
         descend = np.array(descend)
         if not self._EdgesFree(descend, np.array(lift), opening, target, removed):
-            return None
+            return None, False
+        if not self._ClearOfTarget(descend, opening, target):
+            return None, True
         descend_s = self.DescendReference(descend).duration
-        return TargetPlan(descend[0], descend, np.array(lift), opening, X_WG, descend_s)
+        return TargetPlan(descend[0], descend, np.array(lift), opening, X_WG, descend_s), False
 
     def TravelTime(self, q_a: np.ndarray, q_b: np.ndarray) -> float:
         """A lower bound on the time from q_a to q_b at the joints' speed limits [s]."""
