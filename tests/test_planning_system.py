@@ -400,8 +400,23 @@ def test_the_pads_keep_clear_of_the_targets_cap_by_sliding_down_its_stipe(stipe_
     fingers = 0.5 * plan.opening
     for s in np.linspace(0.0, knots[-1], 40):
         q = path.value(s)[:, 0]
-        assert model.MinDistanceTo(q, wp.cap_geometries[0], fingers=fingers, max_distance=0.05) >= W.TARGET_MARGIN - 5e-4
+        assert min(model.DistancesTo(q, wp.cap_geometries[0], fingers=fingers).values(), default=1.0) >= W.TARGET_MARGIN - 5e-4
     if slide > 0:
         # At the grip point itself the straight approach comes closer to the cap than the margin.
         monkeypatch.setattr(W, "GRASP_SLIDES_M", (0.0,))
         assert wp.ForMushroom(0, [GraspCandidate(X, 0.024, 1.0, 0)], Q_HOME)[0] is None
+
+
+def test_a_grasp_off_the_stipes_centre_that_would_drive_a_pad_into_it_is_refused():
+    """The open jaws (the stipe's 12 mm and 12 mm margin) come over the stipe with 6 mm to each
+    pad; a grasp 7 mm off the stipe's axis along the closing direction would drive a pad into
+    the stipe on the way in, and is refused (3 mm off it is taken)."""
+    from hrc_planner.planning import waypoints as W
+
+    model, spec = _OneMushroomModel(0.045)
+    wp = W.Waypoints(model, PlannerConfig(), Q_HOME, [model.BodyGeometries(spec.name)])
+    X = spec.X_WG(0.62)
+    for offset, found in ((0.003, True), (0.007, False)):
+        X_off = RigidTransform(X.rotation(), X.translation() + offset * X.rotation().col(1))
+        plan, _ = wp.ForMushroom(0, [GraspCandidate(X_off, 0.024, 1.0, 0)], Q_HOME)
+        assert (plan is not None) == found, offset

@@ -213,21 +213,21 @@ class PlanningModel:
         d, _ = self._Pairs(q_arm, max_distance, frozenset(ignore_geometries), want_gradient=False)
         return float(d.min()) if d.size else max_distance
 
-    def MinDistanceTo(self, q_arm: np.ndarray, geometries, *, fingers: float | None = None,
-                      robot_exclude=frozenset(), max_distance: float = 0.05) -> float:  # fmt: skip
-        """Smallest signed distance between the robot's geometries (less `robot_exclude`) and the
-        given scene `geometries` at q_arm (fingers at `fingers` [m] each, if given) [m];
-        `max_distance` when none is closer."""
+    def DistancesTo(self, q_arm: np.ndarray, geometries, *, fingers: float | None = None,
+                    max_distance: float = 0.05) -> dict:  # fmt: skip
+        """{robot geometry: its smallest signed distance to any of the scene `geometries`} at
+        q_arm (fingers at `fingers` [m] each, if given) [m], for the pairs closer than
+        `max_distance`."""
         self.SetArm(q_arm, fingers)
         query = self.scene_graph.get_query_output_port().Eval(self.sg_context)
-        robot, d = self._robot_geom, max_distance
+        robot, out = self._robot_geom, {}
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(max_distance):
             a, b = pair.id_A, pair.id_B
-            if (a in geometries and b in robot and b not in robot_exclude) or (
-                b in geometries and a in robot and a not in robot_exclude
-            ):
-                d = min(d, pair.distance)
-        return float(d)
+            if a in geometries and b in robot:
+                a, b = b, a
+            if a in robot and b in geometries:
+                out[a] = min(out.get(a, np.inf), pair.distance)
+        return out
 
     def GeometriesNamed(self, suffix: str, geometries=None) -> frozenset:
         """Of `geometries` (default: the robot's), those whose name ends with `suffix`."""

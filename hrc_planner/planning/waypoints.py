@@ -29,6 +29,9 @@ STIPE_SEGMENT_FRACTION = 0.3
 # The hand's clearance to the target's cap (and, but for the pads, its stipe) on the straight
 # approach [m]: the IK's position tolerance (2 mm) and a millimetre more.
 TARGET_MARGIN = 0.003
+# The open pads' clearance to the target's stipe on the straight approach [m] (a centred grasp
+# leaves half the jaw's opening margin, 6 mm, on each side).
+PAD_MARGIN = 0.001
 # How far a grasp point may slide down its stipe, away from the cap, to give the pads that
 # clearance [m]. Stipes are 20-50 mm long, the point 62 % up: a slide that brings the pads to
 # the bag is refused by the edge checks like any other contact.
@@ -197,10 +200,10 @@ class Waypoints:
         with contact.Ignoring(self.Bodies([*removed, target])):
             return len(lift) < 2 or contact.SplineFree(lift, fingers)
 
-    def _ClearOfTarget(self, descend: np.ndarray, opening: float, target: Optional[int],
-                       margin: float = TARGET_MARGIN) -> bool:  # fmt: skip
-        """Along the straight approach's spline, jaws open at `opening`, the hand keeps `margin`
-        from the target's cap, and all of it but the pads from its stipe."""
+    def _ClearOfTarget(self, descend: np.ndarray, opening: float, target: Optional[int]) -> bool:
+        """Along the straight approach's spline, jaws open at `opening`, the hand keeps
+        `TARGET_MARGIN` from the target's cap and, but for the pads, from its stipe; the open pads
+        keep `PAD_MARGIN` from the stipe (it comes between them, touching neither)."""
         if target is None or not 0 <= target < len(self.cap_geometries):
             return True
         cap, stipe = self.cap_geometries[target], self.stipe_geometries[target]
@@ -210,14 +213,15 @@ class Waypoints:
         samples = [descend[0]] if path is None else [
             path.value(x)[:, 0] for x in np.linspace(0.0, knots[-1], max(2, int(np.ceil(knots[-1] / 0.01)) + 1))
         ]  # fmt: skip
-        fingers = 0.5 * min(opening, 0.08)
-        model = self.model
+        fingers, pads = 0.5 * min(opening, 0.08), self.pad_geometries
         for q in samples:
-            if cap and model.MinDistanceTo(q, cap, fingers=fingers, max_distance=margin) < margin:
+            near_cap = self.model.DistancesTo(q, cap, fingers=fingers, max_distance=TARGET_MARGIN)
+            if near_cap and min(near_cap.values()) < TARGET_MARGIN:
                 return False
-            if stipe and model.MinDistanceTo(q, stipe, fingers=fingers, robot_exclude=self.pad_geometries,
-                                             max_distance=margin) < margin:  # fmt: skip
-                return False
+            near_stipe = self.model.DistancesTo(q, stipe, fingers=fingers, max_distance=TARGET_MARGIN)
+            for g, d in near_stipe.items():
+                if d < (PAD_MARGIN if g in pads else TARGET_MARGIN):
+                    return False
         return True
 
     def Grasp(
