@@ -115,7 +115,10 @@ def Rescan(st: PlannerState, removed: frozenset, caps=None) -> None:
     retry = set(st.unplannable)
     if caps is not None:
         caps = np.asarray(caps, dtype=float)
-        near = lambda a, b: a < len(caps) and b < len(caps) and np.linalg.norm(caps[a, :3] - caps[b, :3]) <= RESCAN_RADIUS_M
+
+        def near(a: int, b: int) -> bool:
+            return a < len(caps) and b < len(caps) and np.linalg.norm(caps[a, :3] - caps[b, :3]) <= RESCAN_RADIUS_M
+
         retry = {m for m in retry if any(near(m, r) for r in new)}
     if retry:
         st.failed = st.failed - retry
