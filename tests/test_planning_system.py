@@ -420,3 +420,37 @@ def test_a_grasp_off_the_stipes_centre_that_would_drive_a_pad_into_it_is_refused
         X_off = RigidTransform(X.rotation(), X.translation() + offset * X.rotation().col(1))
         plan, _ = wp.ForMushroom(0, [GraspCandidate(X_off, 0.024, 1.0, 0)], Q_HOME)
         assert (plan is not None) == found, offset
+
+
+@pytest.mark.parametrize("mode, follows", [("DESCEND", True), ("CARRY", False)])
+def test_on_the_straight_approach_the_static_margin_does_not_push_the_hand_sideways(model, mode, follows, monkeypatch):
+    """A straight approach that closes from 6 to 2 mm on a board (inside the 5 mm static
+    margin, but edge-checked free): in free space the QP's static rows hold the arm at the
+    margin, off its reference; on the straight line to a stipe (DESCEND) they only keep it out
+    of contact, and the arm keeps to the line (held off it, the hand stepped sideways and put a
+    pad into the stipe)."""
+    from hrc_planner.planning.timing import TimeParameterizePath
+    from hrc_planner.planning.types import PlannerState
+
+    planner = MakePlanner(model)
+    core = planner.core
+    q0 = Q_HOME.copy()
+    q1 = Q_HOME + np.array([0.004, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    reference = TimeParameterizePath(np.stack([q0, q1]), core.waypoints.timing)
+    gradient = np.zeros(7)
+    gradient[0] = -1.0  # joint 1 brings the arm closer to the board: 6 mm at q0, 2 mm at q1
+
+    def static(q, max_distance, ignore_geometries):
+        return np.array([0.006 + gradient @ (q - q0)]), gradient[None, :]
+
+    monkeypatch.setattr(model, "StaticLinearization", static)
+    times = core.dt * np.arange(core.settings.knots + 1)
+    st = PlannerState(mode=Mode[mode], reference=reference, target=0)
+    result = core._SolveQp(st, q0, np.zeros(7), times, 1.0, None)
+    q_ref = reference.sample_positions(times)
+    assert q_ref[-1, 0] - q0[0] == pytest.approx(0.004)  # the reference gets there in the horizon
+    closest = 0.006 - float(np.max(result.q[:, 0] - q0[0]))
+    if follows:
+        assert abs(closest - 0.002) < 3e-4, closest  # on the line, 2 mm from the board
+    else:
+        assert closest >= 0.005 - 1e-6, closest  # held at the margin

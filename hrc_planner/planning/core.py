@@ -103,6 +103,7 @@ class PlannerCore:
             v_max=model.v_max * s.velocity_scale, a_max=model.a_max * s.acceleration_scale,
             d_safe=s.d_safe, static_margin=s.static_margin,
         )  # fmt: skip
+        self._mpc_on_path = dataclasses.replace(self.mpc, static_margin=0.0)
         self.view = OperatorView(body_model, s.max_prediction_age_s, s.spread_sigmas, s.spread_window_s)
         self.monitor = SeparationMonitor(s.separation)
         self.strategy = MakeStrategy(s.mode)
@@ -313,19 +314,24 @@ class PlannerCore:
         held = [st.target] if st.target is not None and st.mode in _HOLDING else []
         ignore = self.waypoints.Geometries([*held, *st.removed])
         keep_to_path = st.mode in _ON_THE_PATH and not self.strategy.IsMeeting(st.mode)
+        config = self.mpc
         if keep_to_path or times[0] < st.open_until:
             # A stipe between the pads, or a mushroom lowered into the crate: a sideways evasion
             # would push it against a pad, a neighbour or a wall. The plan keeps to its straight
             # reference; where the operator is in its way the gate refuses it and the arm
-            # brakes along it.
+            # brakes along it. The straight lines were edge-checked against the scene itself,
+            # some within the static margin of a bag or a board (a grasp by its bag): rows that
+            # kept the margin there pushed the hand sideways, a pad into the stipe (90 N, seed
+            # 12). They keep the arm out of contact; the gate still checks every command.
             operator = None
+            config = self._mpc_on_path
         problem = MpcProblem(
             q0=q_cmd, v0=v_cmd, q_ref=q_ref, q_guess=q_guess, operator=operator,
             static=lambda q: self.model.StaticLinearization(
                 q, max_distance=self.mpc.static_margin + self.mpc.static_activation, ignore_geometries=ignore,
             ),
         )  # fmt: skip
-        return SolveMpc(problem, self.mpc, self.model.kinematics, self.model.plant_context)
+        return SolveMpc(problem, config, self.model.kinematics, self.model.plant_context)
 
     def _Advance(self, st: PlannerState, t: float, q_cmd, rate: float) -> None:
         """Progress: advance along the reference only while the plan keeps up with it."""
