@@ -24,7 +24,7 @@ LOWER_TIMEOUT_S = 3.0  # a lowering held short this long lets go where it is [s]
 CLOSED_FINGER = 0.006  # each finger's position closed on a stipe, for the carry path's checks [m]
 PARK_TOLERANCE_S = 0.5  # IDLE waits where it is when the hub is this close (travel time) [s]
 # Tick times are sums of the tick period: a timed phase ends on the tick its time is up, not one
-# later for rounding (0.30000000000000004 s after a start at 2.4 s is 0.3 s).
+# later for rounding (0.7 - 0.4 is 0.29999999999999993 in floating point).
 TIME_TOLERANCE_S = 1e-6
 # Phases that move through free space: their reference is a planned path.
 _MOVING = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT)

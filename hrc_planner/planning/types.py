@@ -187,7 +187,8 @@ class PlannerState:
     detach_request: Optional[int] = None
     failed: frozenset = frozenset()
     # Of `failed`, those given up for want of a clean grasp or path: the scene changes as
-    # mushrooms leave it (free space only grows), so they are tried again after each removal.
+    # mushrooms leave it (free space only grows), so they are tried again once a neighbour has
+    # left (strategies.Rescan).
     unplannable: frozenset = frozenset()
     last_progress: float = 0.0  # time the reference progress last advanced [s]
     last_prediction: Optional[PredictedMotion] = None  # the newest valid prediction
