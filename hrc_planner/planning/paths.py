@@ -29,7 +29,7 @@ import numpy as np
 from pydrake.common import Parallelism
 from pydrake.multibody.tree import BodyIndex
 
-from hrc_planner.planning.timing import FitJointPath
+from hrc_planner.planning.timing import SampleJointPath
 
 
 @dataclass
@@ -128,12 +128,9 @@ class StaticChecker:
     def SplineFree(self, waypoints: np.ndarray, fingers: float) -> bool:
         """The natural cubic spline through the waypoints (what the time parameterisation
         follows), sampled at the edge step, is free edge by edge."""
-        path, knots = FitJointPath(np.asarray(waypoints, float))
-        if path is None:
-            return self.ConfigFree(waypoints[0], fingers)
-        step = self.checker.edge_step_size()
-        s = np.linspace(0.0, knots[-1], max(2, int(np.ceil(knots[-1] / step)) + 1))
-        samples = np.stack([path.value(x)[:, 0] for x in s])
+        samples = SampleJointPath(waypoints, self.checker.edge_step_size())
+        if len(samples) < 2:
+            return self.ConfigFree(samples[0], fingers)
         return self.PolylineFree(samples, fingers)
 
 

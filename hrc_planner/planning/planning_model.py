@@ -215,9 +215,8 @@ class PlanningModel:
 
     def DistancesTo(self, q_arm: np.ndarray, geometries, *, fingers: float | None = None,
                     max_distance: float = 0.05) -> dict:  # fmt: skip
-        """{robot geometry: its smallest signed distance to any of the scene `geometries`} at
-        q_arm (fingers at `fingers` [m] each, if given) [m], for the pairs closer than
-        `max_distance`."""
+        """{(robot geometry, scene geometry of `geometries`): signed distance} at q_arm (fingers
+        at `fingers` [m] each, if given) [m], for the pairs closer than `max_distance`."""
         self.SetArm(q_arm, fingers)
         query = self.scene_graph.get_query_output_port().Eval(self.sg_context)
         robot, out = self._robot_geom, {}
@@ -226,7 +225,7 @@ class PlanningModel:
             if a in geometries and b in robot:
                 a, b = b, a
             if a in robot and b in geometries:
-                out[a] = min(out.get(a, np.inf), pair.distance)
+                out[(a, b)] = pair.distance
         return out
 
     def GeometriesNamed(self, suffix: str, geometries=None) -> frozenset:

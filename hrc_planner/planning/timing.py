@@ -322,6 +322,18 @@ def FitJointPath(waypoints: np.ndarray) -> tuple[Optional[PiecewisePolynomial], 
     return path, knots
 
 
+def SampleJointPath(waypoints: np.ndarray, step: float) -> np.ndarray:
+    """Configurations [M, n] along the path `FitJointPath` fits through the waypoints, at most
+    `step` apart in its parameter (joint-space chord length), both ends included; the first
+    waypoint alone when all coincide."""
+    waypoints = np.atleast_2d(np.asarray(waypoints, dtype=float))
+    path, knots = FitJointPath(waypoints)
+    if path is None:
+        return waypoints[:1]
+    s = np.linspace(0.0, knots[-1], max(2, int(np.ceil(knots[-1] / step)) + 1))
+    return np.asarray(path.vector_values(s)).T
+
+
 def _GridPoints(path: PiecewisePolynomial, config: TimingConfig) -> np.ndarray:
     options = CalcGridPointsOptions(
         max_err=config.max_grid_error,

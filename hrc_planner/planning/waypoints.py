@@ -19,7 +19,7 @@ from hrc_planner.planning.paths import PathPlanner
 from hrc_planner.planning.planning_model import PlanningModel
 from hrc_planner.planning.rendezvous import OrderGraspsAwayFrom
 from hrc_planner.planning.settings import PlannerConfig
-from hrc_planner.planning.timing import FitJointPath, TimedTrajectory, TimeParameterizePath, TimingConfig
+from hrc_planner.planning.timing import SampleJointPath, TimedTrajectory, TimeParameterizePath, TimingConfig
 from hrc_planner.planning.types import TargetPlan
 
 _log = logging.getLogger(__name__)
@@ -209,18 +209,11 @@ class Waypoints:
         cap, stipe = self.cap_geometries[target], self.stipe_geometries[target]
         if not cap and not stipe:
             return True
-        path, knots = FitJointPath(np.asarray(descend, dtype=float))
-        samples = [descend[0]] if path is None else [
-            path.value(x)[:, 0] for x in np.linspace(0.0, knots[-1], max(2, int(np.ceil(knots[-1] / 0.01)) + 1))
-        ]  # fmt: skip
         fingers, pads = 0.5 * min(opening, 0.08), self.pad_geometries
-        for q in samples:
-            near_cap = self.model.DistancesTo(q, cap, fingers=fingers, max_distance=TARGET_MARGIN)
-            if near_cap and min(near_cap.values()) < TARGET_MARGIN:
-                return False
-            near_stipe = self.model.DistancesTo(q, stipe, fingers=fingers, max_distance=TARGET_MARGIN)
-            for g, d in near_stipe.items():
-                if d < (PAD_MARGIN if g in pads else TARGET_MARGIN):
+        for q in SampleJointPath(descend, 0.01):
+            # One distance query per configuration for both parts of the target.
+            for (g, other), d in self.model.DistancesTo(q, cap | stipe, fingers=fingers, max_distance=TARGET_MARGIN).items():
+                if d < (PAD_MARGIN if (g in pads and other in stipe) else TARGET_MARGIN):
                     return False
         return True
 
