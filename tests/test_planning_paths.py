@@ -110,6 +110,30 @@ def test_a_search_path_faster_than_the_via_detour_is_taken_and_the_detour_is_kep
     assert only_via.Plan(Q_A, Q_B, fingers=0.04).method == "via"
 
 
+def test_a_query_via_near_the_straight_edge_is_taken_without_searching(board_model, monkeypatch):
+    """A target's own via (`Plan(via=...)`) joins the planner's; a detour within VIA_GOOD_ENOUGH
+    of the straight edge's travel time is the path and no search runs; a slower one is only a
+    candidate beside the searches' paths."""
+    from hrc_planner.planning.paths import VIA_GOOD_ENOUGH, PathPlanner
+
+    m = board_model
+    above = Q_HOME + np.array([0.0, -0.3, 0.0, 0.9, 0.0, -0.6, 0.0])
+    planner = PathPlanner(m.static, m.q_lower, m.q_upper, m.path_config, speeds=m.v_max)
+    straight = planner.TravelTime(np.stack([Q_A, Q_B]))
+    assert planner.TravelTime(np.stack([Q_A, above, Q_B])) <= VIA_GOOD_ENOUGH * straight
+    searches = []
+    real = PathPlanner._Rrt
+    monkeypatch.setattr(PathPlanner, "_Rrt", lambda self, *a: searches.append(1) or real(self, *a))
+    result = planner.Plan(Q_A, Q_B, fingers=0.04, via=[None, above])
+    assert result.method == "via" and not searches
+    assert min(np.abs(result.waypoints - above).max(axis=1)) < 1e-9
+    # The wrist turned 2 rad out and back on the way: slower than the bound allows, so searched.
+    roundabout = above + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0])
+    assert planner.TravelTime(np.stack([Q_A, roundabout, Q_B])) > VIA_GOOD_ENOUGH * straight
+    planner.Plan(Q_A, Q_B, fingers=0.04, via=[roundabout])
+    assert len(searches) == m.path_config.searches
+
+
 def test_an_unreachable_goal_gives_no_path(board_model):
     m = board_model
     inside = None
@@ -358,3 +382,82 @@ def test_the_search_starts_from_a_start_a_hair_past_a_joint_limit(board_model):
     assert result.method == "rrt_connect" and result.waypoints is not None
     np.testing.assert_allclose(result.waypoints[0], Q_A)
     np.testing.assert_allclose(result.waypoints[-1], Q_B)
+
+
+def _CrateModel(xyz):
+    from hrc_planner.sim.scenario import CrateConfig
+    from hrc_planner.sim.workcell import MakeCrateSdf
+
+    crate = CrateConfig(xyz=list(xyz), size=[0.30, 0.22, 0.12])
+
+    def add(plant):
+        arm = M.AddPanda(plant).arm
+        (inst,) = M.MakeParser(plant).AddModelsFromString(MakeCrateSdf(crate), "sdf")
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("crate", inst), RigidTransform(crate.xyz))
+        return arm
+
+    return PlanningModel(add, M.PANDA_ARM_JOINTS, M.PANDA_GRASP_FRAME, finalize_callback=M.ApplyPandaCollisionFilters), crate
+
+
+@pytest.mark.parametrize("where", ["in_front", "behind"])
+def test_the_arm_waits_over_the_crate_in_the_configuration_nearest_home(crate_model, where):
+    """Of the drop pose's IK solutions, the one the arm waits in between picks is the nearest to
+    home in travel time: at the drop pose (either half turn of the symmetric jaws), clear of the
+    crate, and no farther from home than the IK solved from home. With the crate behind the
+    robot, the IK from home finds nothing or a wrist turned far round; the search finds one at
+    least 0.2 s nearer."""
+    from pydrake.math import RotationMatrix
+
+    from hrc_planner.planning.core import DropConfiguration
+
+    model, crate = crate_model if where == "in_front" else _CrateModel([0.0, -0.6, 0.45])
+    X_drop = RigidTransform(RotationMatrix.MakeXRotation(np.pi), np.asarray(crate.xyz) + [0, 0, 0.12])
+    q = DropConfiguration(model, X_drop, Q_HOME, margin=0.01)
+    X = model.X_WG(q)
+    assert np.all(np.abs(X.translation() - X_drop.translation()) <= 0.003 + 1e-6)  # the IK's tolerance box
+    assert np.dot(X.rotation().col(2), X_drop.rotation().col(2)) > np.cos(0.11)  # pointing down
+    jaw = abs(np.dot(X.rotation().col(1), X_drop.rotation().col(1)))  # the jaw axis either way round
+    assert jaw > np.cos(0.11)
+    assert model.MinDistance(q) >= 0.01
+
+    def travel(x):
+        return float(np.max(np.abs(x - Q_HOME) / model.v_max))
+
+    q_near, ok = model.SolveIK(X_drop, Q_HOME, angle_tolerance=0.1)
+    if where == "in_front":
+        assert ok and travel(q) <= travel(q_near) + 0.01
+    else:
+        assert not ok or travel(q) < travel(q_near) - 0.2
+
+
+def test_a_carried_cap_is_kept_clear_of_the_scene(board_model):
+    """The planning scene does not hold a carried mushroom. Around the board, the arm's own path
+    would sweep a cap held in front of the jaws through it; given the cap (`held_cap`), every
+    configuration of the path keeps it the padding clear (checked here by SceneGraph's
+    point distances along the spline the timing follows); a path without it is kept when no
+    path can (the cap in the board at the start)."""
+    from hrc_planner.planning.waypoints import Waypoints
+
+    m = board_model
+    wp = Waypoints(m, PlannerConfig(), Q_HOME)
+    cap = (np.array([0.0, 0.0, 0.08]), 0.04)  # 8 cm ahead of the grasp frame, 4 cm radius
+    arm_only = wp.Path(Q_A, Q_B, fingers=0.0)
+    assert arm_only is not None
+
+    def clearance(waypoints):
+        path, knots = FitJointPath(waypoints)
+        return min(m.PointClearance(path.value(x)[:, 0], cap[0], max_distance=0.2) for x in np.linspace(0, knots[-1], 200))
+
+    assert clearance(arm_only) < cap[1]  # the arm alone would sweep the cap through the board
+    carried = wp.Path(Q_A, Q_B, fingers=0.0, held_cap=cap)
+    assert carried is not None
+    np.testing.assert_allclose(carried[[0, -1]], [Q_A, Q_B])
+    assert clearance(carried) >= cap[1] + m.path_config.padding - 0.003  # the padding, up to the edge step's sag
+    # A cap in the board where the carry starts: the arm's own path.
+    inside = None
+    for q in arm_only:
+        if m.contact.ConfigFree(q, 0.0) and m.PointClearance(q, cap[0]) < cap[1] - 0.005:
+            inside = q
+            break
+    assert inside is not None
+    assert wp.Path(inside, Q_B, fingers=0.0, held_cap=cap) is not None

@@ -407,6 +407,35 @@ def test_the_pads_keep_clear_of_the_targets_cap_by_sliding_down_its_stipe(stipe_
         assert wp.ForMushroom(0, [GraspCandidate(X, 0.024, 1.0, 0)], Q_HOME)[0] is None
 
 
+def test_a_plan_stages_its_paths_away_from_the_shelf():
+    """A target's plan carries via configurations for the free-space paths: the pre-grasp and the
+    pull-out's end moved back along the approach axis or straight up by `STAGE_DISTANCES_M`,
+    the hand's orientation kept, each clear of the scene; a path offered them keeps its ends."""
+    from hrc_planner.planning import waypoints as W
+
+    model, spec = _OneMushroomModel(0.045)
+    wp = W.Waypoints(model, PlannerConfig(), Q_HOME, [model.BodyGeometries(spec.name)])
+    plan, _ = wp.ForMushroom(0, [GraspCandidate(spec.X_WG(0.62), 0.024, 1.0, 0)], Q_HOME)
+    assert plan is not None and len(plan.stages_in) >= 2 and len(plan.stages_out) >= 2
+    allowed = [(d, k) for d in W.STAGE_DISTANCES_M for k in ("back", "up")]
+    for stages, q in ((plan.stages_in, plan.q_pre), (plan.stages_out, plan.lift[-1])):
+        X = model.X_WG(q)
+        for stage in stages:
+            X_stage = model.X_WG(stage)
+            moved = X_stage.translation() - X.translation()
+            # Back along the approach axis or up, by one of the distances (the IK's 5 mm box).
+            found = [
+                (d, k) for d, k in allowed
+                if np.linalg.norm(moved - d * (-X.rotation().col(2) if k == "back" else np.array([0, 0, 1.0]))) < 0.009
+            ]  # fmt: skip
+            assert found, moved
+            assert np.dot(X.rotation().col(2), X_stage.rotation().col(2)) > np.cos(0.11)
+            assert model.MinDistance(stage, ignore_geometries=wp.Geometries([0])) >= 2 * PlannerConfig().static_margin
+    path = wp.Path(wp.q_hub, plan.q_pre, fingers=0.5 * plan.opening, via=plan.stages_in)
+    assert path is not None
+    np.testing.assert_allclose(path[[0, -1]], [wp.q_hub, plan.q_pre])
+
+
 def test_a_grasp_off_the_stipes_centre_that_would_drive_a_pad_into_it_is_refused():
     """The open jaws (the stipe's 12 mm and 12 mm margin) come over the stipe with 6 mm to each
     pad; a grasp 7 mm off the stipe's axis along the closing direction would drive a pad into

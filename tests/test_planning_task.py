@@ -68,7 +68,7 @@ class FakeWaypoints:
     def Bodies(self, mushrooms):
         return frozenset(m for m in mushrooms if m is not None)
 
-    def Path(self, q_a, q_b, *, fingers, removed=(), held=None, between=None, stats=None):
+    def Path(self, q_a, q_b, *, fingers, removed=(), held=None, between=None, stats=None, via=(), held_cap=None):
         """The straight segment (a free workspace)."""
         self.paths.append((np.asarray(q_a), np.asarray(q_b), fingers, held))
         return np.vstack([q_a, q_b])
@@ -107,6 +107,9 @@ class FakeCore:
 
     def ReleasePose(self, st, obs, q_cmd):
         return None  # no crate: let go where the carry ends
+
+    def HeldCap(self, obs, target):
+        return None  # no caps observed
 
 
 def Obs(t, q, status, fingers=(0.006, 0.006), prediction=None) -> Observation:

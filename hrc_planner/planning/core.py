@@ -23,7 +23,7 @@ import dataclasses
 from typing import Optional, Sequence
 
 import numpy as np
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.trajectories import PiecewisePolynomial
 
 from hrc_planner.planning.certify import AT_GRASP_MODES, HELD_MODES, BrakeAlong, BrakingTime, Certify
@@ -54,6 +54,55 @@ _ON_THE_PATH = (Mode.DESCEND, Mode.GRIP, Mode.DETACH, Mode.LOWER, Mode.RELEASE)
 # A plan the gate refuses for a static contact is solved again this many times, its distances
 # linearised at the refused plan (a second step of sequential convex programming).
 STATIC_RELINEARIZATIONS = 1
+
+# IK starts searched for the arm's configuration over the crate: home turned about the base to
+# this many angles, and this many seeded random configurations.
+DROP_IK_TURNS = 8
+DROP_IK_SEEDS = 4
+
+
+def DropConfiguration(model: PlanningModel, X_WDrop: RigidTransform, q_home: np.ndarray, *, margin: float,
+                      seeds: int = DROP_IK_SEEDS) -> np.ndarray:  # fmt: skip
+    """The arm configuration at the drop pose over the crate, where the arm waits between picks.
+
+    The IK has many solutions there (the elbow up or down, the wrist turned either way), and the
+    one nearest the seed in joint space may be a second or more of wrist travel from the shelf
+    each way. Of the solutions from `q_home` turned about the base to `DROP_IK_TURNS`
+    angles and from `seeds` seeded random configurations, for
+    the drop pose and for it turned half a turn about the approach axis (the jaws are symmetric,
+    and so is the crate's footprint), the one at least `margin` from the scene with the shortest
+    travel time to `q_home` at the joints' speed limits (to 10 ms; then the nearest in joint
+    space) is kept: home faces the shelf, where every carry comes from and every approach goes
+    to. Failing that, the drop pose at any yaw.
+
+    Raises:
+        ValueError: the drop pose is out of the arm's reach.
+    """
+    q_home = np.asarray(q_home, dtype=float)
+    starts = []
+    for angle in np.linspace(-np.pi, np.pi, DROP_IK_TURNS, endpoint=False):  # home turned about the base
+        q = q_home.copy()
+        q[0] = np.clip(angle, model.q_lower[0], model.q_upper[0])
+        starts.append(q)
+    rng = np.random.default_rng(0)  # the same candidates every time: the hub is part of the scenario
+    starts += [rng.uniform(model.q_lower, model.q_upper) for _ in range(seeds)]
+    v = np.maximum(model.v_max, 1e-6)
+    best, best_key = None, (np.inf, np.inf)
+    for turn in (0.0, np.pi):
+        X = X_WDrop @ RigidTransform(RotationMatrix.MakeZRotation(turn))
+        for q0 in starts:
+            q, ok = model.SolveIK(X, q0, angle_tolerance=0.1)
+            if not ok or model.MinDistance(q) < margin:
+                continue
+            # The travel time, then the joint-space distance (of solutions equally far in time).
+            key = (round(float(np.max(np.abs(q - q_home) / v)), 2), float(np.linalg.norm(q - q_home)))
+            if key < best_key:
+                best, best_key = q, key
+    if best is None:
+        best, ok = model.SolveIK(X_WDrop, q_home, free_yaw=True, angle_tolerance=0.3)
+        if not ok:
+            raise ValueError("the crate drop pose is not reachable by the arm")
+    return best
 
 
 class PlannerCore:
@@ -112,14 +161,8 @@ class PlannerCore:
         for name, forces in (("grip_forces", self.grip_forces), ("carry_forces", self.carry_forces)):
             if forces is not None and not all(np.isfinite(f) and f > 0 for f in forces):
                 raise ValueError(f"{name} must be finite and > 0, got {forces}")
-        # The drop pose as given (its yaw chosen to fit the hand into the crate), else any yaw.
-        q_drop, ok = model.SolveIK(X_WDrop, self.q_home, angle_tolerance=0.1)
-        if not ok:
-            q_drop, ok = model.SolveIK(X_WDrop, self.q_home, free_yaw=True, angle_tolerance=0.3)
-        if not ok:
-            raise ValueError("the crate drop pose is not reachable by the arm")
-        self.q_drop = q_drop
-        self.waypoints = Waypoints(model, s, self.q_home, mushroom_geometries, q_hub=q_drop)
+        self.q_drop = DropConfiguration(model, X_WDrop, self.q_home, margin=2.0 * s.static_margin)
+        self.waypoints = Waypoints(model, s, self.q_home, mushroom_geometries, q_hub=self.q_drop)
 
     # ------------------------------------------------------------------ state
     def Initialize(self, q: np.ndarray) -> PlannerState:
@@ -144,6 +187,15 @@ class PlannerCore:
         st.diagnostics = dataclasses.replace(previous.diagnostics, ticks=previous.diagnostics.ticks + 1, task_ms=0.0,
                                              path_ms=0.0)
         return st
+
+    def HeldCap(self, obs: Observation, target: int) -> Optional[tuple]:
+        """The held mushroom's cap in the hand: (its centre in the grasp frame at the measured
+        arm configuration [3], its radius [m]), or None when the observation has no caps."""
+        if target >= len(obs.caps) or not np.all(np.isfinite(obs.caps[target])):
+            return None
+        cap = np.asarray(obs.caps[target], dtype=float)
+        p_G = self.model.X_WG(np.asarray(obs.q, dtype=float)).inverse().multiply(cap[:3])
+        return p_G, float(cap[3])
 
     def ReleasePose(self, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Optional[tuple]:
         """(q_over, q_low) [n] each: over the crate at `q_cmd`'s height, and straight below it

@@ -23,13 +23,18 @@ from __future__ import annotations
 import contextlib
 import time
 from dataclasses import dataclass
-from typing import Iterable, Optional, Sequence
+from typing import Callable, Iterable, Optional, Sequence
 
 import numpy as np
 from pydrake.common import Parallelism
 from pydrake.multibody.tree import BodyIndex
 
 from hrc_planner.planning.timing import SampleJointPath
+
+
+# A via detour whose travel time (at the speed limits) is within this factor of the straight
+# edge's is kept without searching for another path.
+VIA_GOOD_ENOUGH = 1.3
 
 
 @dataclass
@@ -83,6 +88,7 @@ class StaticChecker:
         plant = checker.plant()
         self.robot_bodies = [b for b in range(plant.num_bodies()) if checker.IsPartOfRobot(BodyIndex(b))]
         self.q_full = plant.GetPositions(plant.CreateDefaultContext()).copy()
+        self._held: Optional[Callable[[np.ndarray], bool]] = None
 
     def Full(self, q_arm: np.ndarray, fingers: float) -> np.ndarray:
         q = self.q_full.copy()
@@ -111,11 +117,29 @@ class StaticChecker:
         finally:
             cc.SetCollisionFilterMatrix(saved)
 
+    @contextlib.contextmanager
+    def Holding(self, clear: Optional[Callable[[np.ndarray], bool]]):
+        """Adds `clear(q_arm) -> bool` to every check (a carried mushroom, which the checker's
+        scene does not hold, kept clear of the scene); None adds nothing."""
+        saved = self._held
+        self._held = clear
+        try:
+            yield
+        finally:
+            self._held = saved
+
+    def _HeldClear(self, configurations) -> bool:
+        return self._held is None or all(self._held(q) for q in configurations)
+
     def ConfigFree(self, q_arm, fingers: float) -> bool:
-        return bool(self.checker.CheckConfigCollisionFree(self.Full(q_arm, fingers)))
+        return bool(self.checker.CheckConfigCollisionFree(self.Full(q_arm, fingers))) and self._HeldClear([q_arm])
 
     def EdgeFree(self, q_a, q_b, fingers: float) -> bool:
-        return bool(self.checker.CheckEdgeCollisionFree(self.Full(q_a, fingers), self.Full(q_b, fingers)))
+        if not self.checker.CheckEdgeCollisionFree(self.Full(q_a, fingers), self.Full(q_b, fingers)):
+            return False
+        if self._held is None:
+            return True
+        return self._HeldClear(Densify(np.stack([q_a, q_b]), self.checker.edge_step_size()))
 
     def PolylineFree(self, waypoints: np.ndarray, fingers: float) -> bool:
         """Every edge of the polyline [M, n] is free: the configurations the checker's edge
@@ -123,7 +147,7 @@ class StaticChecker:
         waypoints = np.atleast_2d(np.asarray(waypoints, float))
         points = Densify(waypoints, self.checker.edge_step_size()) if len(waypoints) > 1 else waypoints
         free = self.checker.CheckConfigsCollisionFree([self.Full(q, fingers) for q in points], Parallelism(1))
-        return bool(all(free))
+        return bool(all(free)) and self._HeldClear(points)
 
     def SplineFree(self, waypoints: np.ndarray, fingers: float) -> bool:
         """The natural cubic spline through the waypoints (what the time parameterisation
@@ -178,12 +202,17 @@ class PathPlanner:
         self.q_lower, self.q_upper = np.asarray(q_lower, float), np.asarray(q_upper, float)
         self.config = config
 
-    def Plan(self, q_start, q_goal, *, fingers: float, ignore: Iterable = (), between_fingers: Iterable = ()) -> PathResult:
-        """A collision-free path from q_start to q_goal [n] (module docstring)."""
+    def Plan(self, q_start, q_goal, *, fingers: float, ignore: Iterable = (), between_fingers: Iterable = (),
+             via: Sequence = (), held_clear: Optional[Callable[[np.ndarray], bool]] = None) -> PathResult:  # fmt: skip
+        """A collision-free path from q_start to q_goal [n] (module docstring); `via` adds this
+        query's own via configurations [n] (in front of the shelf, for a target) to the
+        planner's. A detour within `VIA_GOOD_ENOUGH` of the straight edge's travel time is
+        taken without the searches. `held_clear(q) -> bool` is a further check of every
+        configuration tested (`StaticChecker.Holding`)."""
         t0 = time.perf_counter()
         q_start, q_goal = np.asarray(q_start, float), np.asarray(q_goal, float)
         st = self.static
-        with st.Ignoring(ignore, between_fingers):
+        with st.Ignoring(ignore, between_fingers), st.Holding(held_clear):
             if not st.ConfigFree(q_goal, fingers):
                 return PathResult(None, "goal_in_collision", 1e3 * (time.perf_counter() - t0))
             start_free = st.ConfigFree(q_start, fingers)
@@ -199,11 +228,16 @@ class PathPlanner:
                     return float(np.max(np.abs(v - q_start)) + np.max(np.abs(q_goal - v)))
 
                 candidates = []
-                for v in sorted(self.via, key=travel):
+                vias = [np.asarray(v, float) for v in via if v is not None] + list(self.via)
+                for v in sorted(vias, key=travel):
                     if st.EdgeFree(q_start, v, fingers) and st.EdgeFree(v, q_goal, fingers):
                         candidates.append((np.stack([q_start, v, q_goal]), "via"))
                         break
-                for _ in range(self.config.searches):
+                bound = self.TravelTime(poly)
+                searches = self.config.searches
+                if candidates and self.TravelTime(candidates[0][0]) <= VIA_GOOD_ENOUGH * bound:
+                    searches = 0  # a search's path could hardly be faster
+                for _ in range(searches):
                     searched = self._Rrt(q_start, q_goal, fingers)
                     if searched is not None:
                         candidates.append((searched, "rrt_connect"))

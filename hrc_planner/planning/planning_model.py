@@ -228,6 +228,20 @@ class PlanningModel:
                 out[(a, b)] = pair.distance
         return out
 
+    def PointClearance(self, q_arm: np.ndarray, p_GP: np.ndarray, *, ignore_geometries=frozenset(),
+                       max_distance: float = 0.1) -> float:  # fmt: skip
+        """The signed distance from the point P fixed in the grasp frame (`p_GP` [3], e.g. a
+        carried cap's centre) at arm configuration q_arm to the nearest scene geometry that is
+        not the robot's nor in `ignore_geometries` [m], or `max_distance` when none is closer."""
+        self.SetArm(q_arm)
+        p_WP = self.G.CalcPoseInWorld(self.plant_context).multiply(np.asarray(p_GP, dtype=float))
+        query = self.scene_graph.get_query_output_port().Eval(self.sg_context)
+        best = max_distance
+        for d in query.ComputeSignedDistanceToPoint(p_WP, max_distance):
+            if d.id_G not in self._robot_geom and d.id_G not in ignore_geometries:
+                best = min(best, d.distance)
+        return float(best)
+
     def GeometriesNamed(self, suffix: str, geometries=None) -> frozenset:
         """Of `geometries` (default: the robot's), those whose name ends with `suffix`."""
         inspector = self.scene_graph.model_inspector()

@@ -54,14 +54,15 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
         return None if waypoints is None else np.vstack([*prefix, waypoints])
 
     if st.mode == Mode.APPROACH and tp is not None:
-        waypoints = path(tp.q_pre, fingers=open_fingers)
+        waypoints = path(tp.q_pre, fingers=open_fingers, via=tp.stages_in)
         return None if waypoints is None else wp.Reference(waypoints)
     if st.mode == Mode.DESCEND and tp is not None:
         return wp.DescendReference(np.vstack([q_cmd, tp.descend[1:]]))
     if st.mode == Mode.DETACH and tp is not None:
         return wp.PullOutReference(np.vstack([q_cmd, tp.lift[1:]]))
     if st.mode == Mode.CARRY:
-        waypoints = path(park, fingers=CLOSED_FINGER, held=st.target)
+        waypoints = path(park, fingers=CLOSED_FINGER, held=st.target, via=() if tp is None else tp.stages_out,
+                         held_cap=st.held_cap)  # fmt: skip
         return None if waypoints is None else wp.Reference(waypoints)
     if st.mode == Mode.LOWER and st.lower_to is not None:
         over = []
@@ -115,7 +116,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
             keep_plan = True
         if failed:
             st.failed = st.failed | {target}
-        st.target = None
+        st.target, st.held_cap = None, None
         if not keep_plan:
             st.target_plan = None
         st.meeting_time = None
@@ -166,6 +167,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
             SetMode(st, strategy.after_grip, t)
     elif st.mode == Mode.DETACH and done:
         if status[target] == MushroomStatus.HELD_BY_ROBOT:
+            st.held_cap = core.HeldCap(obs, target)
             SetMode(st, Mode.CARRY, t)
         else:  # pulled out to the end without the stipe breaking away: let go
             give_up(failed=True)
@@ -184,7 +186,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         st.gripper = OPEN
         SetMode(st, Mode.RELEASE, t)
     elif st.mode == Mode.RELEASE and t - st.mode_start >= s.release_time_s - TIME_TOLERANCE_S:
-        st.target, st.meeting_time = None, None
+        st.target, st.meeting_time, st.held_cap = None, None, None
         if strategy.after_release == Mode.IDLE:
             st.target_plan = None
         SetMode(st, strategy.after_release, t)  # RETREAT backs out along the approach, then home

@@ -96,6 +96,10 @@ class TargetPlan:
         opening: jaw opening before the grasp [m].
         X_WG: the grasp frame.
         descend_s: duration of the descend reference at full rate [s].
+        stages_in, stages_out: ([n], ...): the arm moved away from the shelf from the
+            pre-grasp, and from the pull-out's end (back along the approach axis, or up), its
+            hand's orientation kept: via configurations offered to the free-space paths to and
+            from the shelf.
     """
 
     q_pre: np.ndarray
@@ -104,6 +108,8 @@ class TargetPlan:
     opening: float
     X_WG: RigidTransform
     descend_s: float = 0.0
+    stages_in: tuple = ()
+    stages_out: tuple = ()
 
 
 @dataclass
@@ -203,6 +209,9 @@ class PlannerState:
     safety: Optional[SafetyDecision] = None
     reselect: bool = False  # RETREAT may switch straight to a new target
     lag_since: Optional[float] = None  # since when the plan has lagged its reference [s]
+    # The carried mushroom's cap: (its centre in the grasp frame [3], its radius [m]), measured
+    # when its stipe came off; the carry's paths keep it clear of the scene.
+    held_cap: Optional[tuple] = None
     lower_to: Optional[np.ndarray] = None  # LOWER's end: the release pose in the crate [n]
     exit_via: Optional[np.ndarray] = None  # leave the crate straight up to here first [n]
     # A target given up with the pads on its stipe: the jaws open first, the arm holds until then [s].

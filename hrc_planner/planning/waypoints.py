@@ -8,6 +8,7 @@ geometries are left out of every query, so the planning model itself is never ch
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from typing import Callable, Optional, Sequence
@@ -36,16 +37,23 @@ PAD_MARGIN = 0.001
 # clearance [m]. Stipes are 20-50 mm long, the point 62 % up: a slide that brings the pads to
 # the bag is refused by the edge checks like any other contact.
 GRASP_SLIDES_M = (0.0, 0.004, 0.008)
+# How far from the pre-grasp and from the pull-out's end, back along the approach axis or up,
+# the paths to and from the shelf may pass (via configurations) [m]: the straight joint-space
+# edge from the crate to a pre-grasp between the boards sweeps the hand through the bags, and a
+# search's path around them took 1.5-2 times the straight edge's travel time.
+STAGE_DISTANCES_M = (0.06, 0.12, 0.2, 0.3)
+# What a grasp candidate's quality is worth against travel when the candidates of one mushroom
+# are ranked [s per unit of quality]: a grasp 0.1 less likely to hold is taken for 0.1 s less.
+QUALITY_SECONDS = 1.0
 
 
 def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingConfig, TimingConfig]:
     """The TOPP-RA configs of the free-space phases and of the slow stretches at a stipe.
 
     Free space at 85 % of the joint speeds and 90 % of their accelerations: the QP, which tracks
-    the reference at the full limits, keeps a margin to catch up after a slowed tick (at 95 %
-    of the speeds the arm touched the shelf on the way to a pre-grasp). At the full
-    accelerations the arm's tracking error stayed under 0.01 rad (seed 0, 60 s: 0.008 rad at
-    most), well inside the paths' padding. The stretches at the stipe (the last part of
+    the reference at the full limits, keeps a margin to catch up after a slowed tick. At the
+    full limits the robot-operator clearance fell to 0.033 m once in 8 runs (below `d_stop`;
+    seed 3, 60 s) where at these it stayed above 0.11 m. The stretches at the stipe (the last part of
     the straight approach, the break-away) at 25 % of the speeds, 60 % of the accelerations (a
     pad that meets a stipe off its grasp point meets it slowly)."""
     s = settings
@@ -130,7 +138,20 @@ class Waypoints:
         """The planning-model bodies of the given mushroom ids."""
         return _Union(self.mushroom_bodies, mushrooms)
 
-    def Path(self, q_a, q_b, *, fingers: float, removed=(), held=None, between=None, stats=None):
+    def _CapClear(self, held_cap, ignore_geometries, margin: float) -> Callable[[np.ndarray], bool]:
+        """q -> whether the carried cap (`held_cap` = (its centre in the grasp frame [3], its
+        radius [m])) keeps `margin` from the scene."""
+        p_G, radius = np.asarray(held_cap[0], dtype=float), float(held_cap[1])
+        need = radius + margin
+
+        def clear(q: np.ndarray) -> bool:
+            d = self.model.PointClearance(q, p_G, ignore_geometries=ignore_geometries, max_distance=need + 0.01)
+            return d >= need
+
+        return clear
+
+    def Path(self, q_a, q_b, *, fingers: float, removed=(), held=None, between=None, stats=None, via=(),
+             held_cap=None):  # fmt: skip
         """A collision-free path [M, n] from q_a to q_b (planning/paths.py), or None.
 
         Args:
@@ -138,20 +159,41 @@ class Waypoints:
             removed: mushrooms out of the scene; held: the mushroom in the hand (ignored);
                 between: the target whose stipe may be between the pads.
             stats: a `Diagnostics` whose path counters are updated.
+            via: this query's via configurations [n] (a target's `stages_in`/`stages_out`;
+                None entries skipped).
+            held_cap: (centre in the grasp frame [3], radius [m]) of the carried mushroom's cap,
+                which the planning scene does not hold: kept the paths' padding from the scene
+                (from the scene itself when the path starts inside the padding). Where no path
+                keeps it clear (the cap still among its neighbours at the start) the path is
+                planned for the arm alone, as without it.
         """
         ignore = self.Bodies([*removed, held])
         between_fingers = self.Bodies([between])
-        result = self.paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore, between_fingers=between_fingers)
-        if result.waypoints is None and result.method == "start_in_collision":
-            # Inside the padding (at a grasp, by a bag): a path planned against the scene itself,
-            # the straight edge first when that touches nothing (the QP's hard static rows keep
-            # the margin again once out). Without this a carry could wait for as long as the
-            # neighbour stays on its bag (19 s, seed 8).
-            unpadded = self.unpadded_paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore,
-                                                between_fingers=between_fingers)  # fmt: skip
-            result.ms += unpadded.ms
-            if unpadded.waypoints is not None:
-                result.waypoints, result.method = unpadded.waypoints, f"{unpadded.method}_from_padding"
+        ignore_geometries = self.Geometries([*removed, held])
+        tries = [None]
+        if held_cap is not None:
+            padding = self.model.path_config.padding
+            tries = [self._CapClear(held_cap, ignore_geometries, padding), self._CapClear(held_cap, ignore_geometries, 0.0),
+                     None]  # fmt: skip
+        ms = 0.0
+        for clear in tries:
+            result = self.paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore, between_fingers=between_fingers,
+                                     via=via, held_clear=clear)  # fmt: skip
+            if result.waypoints is None and result.method == "start_in_collision":
+                # Inside the padding (at a grasp, by a bag): a path planned against the scene
+                # itself, the straight edge first when that touches nothing (the QP's hard
+                # static rows keep the margin again once out). Without this a carry could wait
+                # for as long as the neighbour stays on its bag (19 s, seed 8).
+                unpadded = self.unpadded_paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore,
+                                                    between_fingers=between_fingers, via=via, held_clear=clear)  # fmt: skip
+                result.ms += unpadded.ms
+                if unpadded.waypoints is not None:
+                    result.waypoints, result.method = unpadded.waypoints, f"{unpadded.method}_from_padding"
+            ms += result.ms
+            if result.waypoints is not None:
+                break
+            _log.debug("path with the carried cap %s: %s", "kept clear" if clear is not None else "ignored", result.method)
+        result.ms = ms
         if stats is not None:
             stats.path_queries += 1
             stats.path_ms += result.ms
@@ -303,6 +345,49 @@ class Waypoints:
         descend_s = self.DescendReference(descend).duration
         return TargetPlan(descend[0], descend, np.array(lift), opening, X_WG, descend_s), False
 
+    def _ByTravel(self, candidates: list) -> list:
+        """Grasp candidates, the quickest first: by the estimated round trip from the hub (the
+        travel time to the pre-grasp's IK, solved from the hub without the scene, either half of
+        the jaws, twice) plus `QUALITY_SECONDS` per unit of quality below the best candidate's.
+        A candidate whose IK fails goes last (by quality). The detector's or oracle's order
+        alone took one wrist turned 2 rad round where another grasp of the same stipe needed
+        none (a round trip of 3.0 s against 1.4 s)."""
+        best = max(g.quality for g in candidates)
+        half_turn = RigidTransform(RotationMatrix.MakeZRotation(np.pi))
+
+        def key(g):
+            R, p = g.X_WG.rotation(), g.X_WG.translation()
+            estimate = np.inf
+            for flip in (RigidTransform(), half_turn):
+                X = RigidTransform(R, p - self.settings.pregrasp_distance * R.col(2)) @ flip
+                q, ok = self.model.SolveIK(X, self.q_hub, position_tolerance=0.005, angle_tolerance=0.1)
+                if ok:
+                    estimate = min(estimate, 2.0 * self.TravelTime(self.q_hub, q))
+            return (estimate + QUALITY_SECONDS * (best - g.quality), -g.quality)
+
+        return sorted(candidates, key=key)
+
+    def _Stages(self, q: np.ndarray, ignore) -> tuple:
+        """The arm at q moved away from the shelf, its hand's orientation kept: back along the
+        approach axis and straight up, by each of `STAGE_DISTANCES_M`; the IK solutions that
+        keep twice the static margin from the scene."""
+        X = self.model.X_WG(q)
+        out = []
+        for direction in (-X.rotation().col(2), np.array([0.0, 0.0, 1.0])):
+            for distance in STAGE_DISTANCES_M:
+                X_stage = RigidTransform(X.rotation(), X.translation() + distance * direction)
+                q_stage, ok = self.model.SolveIK(X_stage, q, position_tolerance=0.005, angle_tolerance=0.1)
+                if ok and self.model.MinDistance(q_stage, ignore_geometries=ignore) >= 2.0 * self.settings.static_margin:
+                    out.append(q_stage)
+        return tuple(out)
+
+    def _Staged(self, plan: TargetPlan, target: int, removed) -> TargetPlan:
+        """`plan` with its via configurations away from the shelf (`TargetPlan.stages_in`,
+        `stages_out`)."""
+        ignore = self.Geometries([target, *removed])
+        return dataclasses.replace(plan, stages_in=self._Stages(plan.q_pre, ignore),
+                                   stages_out=self._Stages(plan.lift[-1], ignore))  # fmt: skip
+
     def TravelTime(self, q_a: np.ndarray, q_b: np.ndarray) -> float:
         """A lower bound on the time from q_a to q_b at the joints' speed limits [s]."""
         v = np.maximum(self.model.v_max * self.settings.velocity_scale, 1e-6)
@@ -327,6 +412,8 @@ class Waypoints:
         """
         candidates = [g for g in grasps if g.mushroom_id == mushroom]
         ordered = OrderGraspsAwayFrom(candidates, away_from)
+        if away_from is None and len(ordered) > 1:
+            ordered = self._ByTravel(ordered)
         key = (mushroom, None)
         if away_from is not None and ordered:
             key = (mushroom, tuple(np.round(ordered[0].X_WG.rotation().col(2), 1)))
@@ -354,7 +441,7 @@ class Waypoints:
                     if option is not None:
                         options.append(option)
             if options:
-                plan = min(options, key=self.RoundTrip)
+                plan = self._Staged(min(options, key=self.RoundTrip), mushroom, removed)
                 break
             _log.debug("mushroom %d grasp q=%.2f: blocked", mushroom, g.quality)
         if accept is None and cache is not None:
