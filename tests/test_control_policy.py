@@ -33,8 +33,9 @@ def test_required_forces_by_hand():
                          torsion_radius=0.004)
     b = BreakawayConfig(pull_force_n=8.0, twist_torque_nm=0.06)
     m, lever, d = 0.05, 0.02, 0.016
-    # place: max(m (g + a) / (2 mu), m a h / (2 mu r_t)) x s
-    place = 2.0 * max(0.05 * (GRAVITY + 3.0) / 1.0, 0.05 * 3.0 * 0.02 / (1.0 * 0.004))
+    # place: max(m (g + a) / (2 mu), m (g + a) h / (2 mu r_t)) x s
+    place = 2.0 * max(0.05 * (GRAVITY + 3.0) / 1.0, 0.05 * (GRAVITY + 3.0) * 0.02 / (1.0 * 0.004))
+    assert place == pytest.approx(2.0 * 0.05 * 12.81 * 5.0)  # the tipping moment: 6.405 N
     assert RequiredGripForce(GripAction.PLACE, d, m, lever, c) == pytest.approx(place)
     assert RequiredGripForce(GripAction.HOLD_FOR_CUT, d, m, lever, c) == pytest.approx(2.0 * (0.05 * GRAVITY + 4.0))
     # twist: max(T / (2 mu d/2), F / (2 mu)) x s = max(0.06 / 0.008, 8) x 2

@@ -483,3 +483,34 @@ def test_on_the_straight_approach_the_static_margin_does_not_push_the_hand_sidew
         assert abs(closest - 0.002) < 3e-4, closest  # on the line, 2 mm from the board
     else:
         assert closest >= 0.005 - 1e-6, closest  # held at the margin
+
+
+def test_a_carry_is_slowed_to_what_its_grip_holds(model):
+    """A carried mushroom's reference keeps the hand's acceleration within the carry grip's
+    limit: uniformly slowed (same path, velocities / k, accelerations / k^2) where the
+    free-space timing would accelerate harder, left as it is where it would not."""
+    from hrc_planner.planning.timing import StretchTime
+
+    wp = MakePlanner(model).core.waypoints
+    waypoints = np.stack([Q_HOME, Q_HOME + np.array([0.9, 0.3, 0.0, 0.3, 0.0, -0.3, 0.5])])
+    fast = wp.Reference(waypoints)
+    peak = wp.HandAcceleration(fast)
+    assert peak > 4.0
+    slow = wp.HeldReference(waypoints, 4.0)
+    assert slow.duration > fast.duration
+    np.testing.assert_allclose(slow.value(slow.duration), fast.value(fast.duration), atol=1e-9)
+    # Independently of HandAcceleration: finite differences at 2 ms of the hand's positions.
+    t = np.arange(0.0, slow.duration, 0.002)
+    p = np.array([model.X_WG(q).translation() for q in slow.sample_positions(t)])
+    assert np.max(np.linalg.norm(np.diff(p, 2, axis=0), axis=1)) / 0.002**2 <= 4.0 * 1.05
+    assert wp.HeldReference(waypoints, peak + 1.0).duration == pytest.approx(fast.duration)
+    assert wp.HeldReference(waypoints, None).duration == pytest.approx(fast.duration)
+    # StretchTime by hand: k = 2 halves the velocities and quarters the accelerations.
+    k2 = StretchTime(fast, 2.0)
+    assert k2.duration == pytest.approx(2.0 * fast.duration)
+    t0 = 0.3 * fast.duration
+    np.testing.assert_allclose(k2.value(2.0 * t0), fast.value(t0), atol=1e-12)
+    np.testing.assert_allclose(k2.velocity(2.0 * t0), 0.5 * fast.velocity(t0), atol=1e-9)
+    np.testing.assert_allclose(k2.acceleration(2.0 * t0), 0.25 * fast.acceleration(t0), atol=1e-6)
+    with pytest.raises(ValueError):
+        StretchTime(fast, 0.5)

@@ -54,6 +54,9 @@ class FakeWaypoints:
         self.references.append((np.asarray(waypoints), slow))
         return Line(waypoints)
 
+    def HeldReference(self, waypoints, max_acceleration):
+        return self.Reference(waypoints)  # a carried mushroom: no limit without a grip model
+
     def DescendReference(self, waypoints):
         self.references.append((np.asarray(waypoints), "descend"))  # slow for its last stretch
         return Line(waypoints)
@@ -110,6 +113,9 @@ class FakeCore:
 
     def HeldCap(self, obs, target):
         return None  # no caps observed
+
+    def CarryAcceleration(self, target):
+        return None
 
 
 def Obs(t, q, status, fingers=(0.006, 0.006), prediction=None) -> Observation:

@@ -7,7 +7,10 @@ the load of that action, times a safety factor, and never more than the hard lim
 - mass: estimated from the stipe diameter, with the cap and stipe sizes growing with it as in
   `MushroomsConfig` (a 10 mm stipe carries a 30 mm cap, a 20 mm stipe an 80 mm cap);
 - PLACE (lift, carry, place): the weight plus the carry acceleration, F = s m (g + a) / (2 mu),
-  and the cap's tipping moment about the grip, F = s m a h / (2 mu r_t), whichever is larger;
+  and the cap's tipping moment about the pads' axis, F = s m (g + a) h / (2 mu r_t), whichever
+  is larger (the weight tips the cap whenever the stipe is not vertical: sized for the
+  acceleration alone, a 2 N carry grip let a horizontally pulled stipe turn down in the pads,
+  and the cap struck the crate's wall, 29-56 N);
 - HOLD_FOR_CUT (the operator cuts the stipe): F = s (m g + F_cut) / (2 mu);
 - TWIST (the robot twists the stipe off): the breakaway torque through pad friction at the
   stipe radius, F = s T_b / (2 mu d / 2), and the breakaway pull F = s F_b / (2 mu);
@@ -52,7 +55,9 @@ class GripPolicyConfig:
             (the closed loop's highest on seed 13: 223 kPa), under the 250 kPa bruising pressure
             (at 1.6, 10.7 N: 239 kPa, and 244 kPa in the closed loop), and still pulls every
             trial stipe off (so does 8 N; control/README.md).
-        carry_acceleration: the arm's acceleration while carrying [m/s^2].
+        carry_acceleration: the hand's acceleration while carrying [m/s^2], which the grip is
+            sized for (the closed loop's carries, timed at 85 % of the joint speeds, reached
+            6-13 m/s^2; the planner slows a carry to what its grip holds).
         cut_force_n: lateral force of the operator's knife on the stipe while cutting [N].
         torsion_radius: effective radius of the pad patch's torsional friction [m] (2/3 of the
             pad's half-length along the stipe, 6 mm, for a uniformly pressed patch).
@@ -62,7 +67,7 @@ class GripPolicyConfig:
 
     friction: float = 0.6
     safety_factor: float = 1.4
-    carry_acceleration: float = 3.0
+    carry_acceleration: float = 8.0
     cut_force_n: float = 3.0
     torsion_radius: float = 0.004
     min_force_n: float = 2.0
@@ -130,15 +135,13 @@ def RequiredGripForce(action: GripAction, stipe_diameter: float, mass_kg: float,
     c = config
     b = breakaway or BreakawayConfig()
     two_mu = 2.0 * c.friction
+    load = mass_kg * (GRAVITY + c.carry_acceleration)
     if action is GripAction.PLACE:
-        f = max(mass_kg * (GRAVITY + c.carry_acceleration) / two_mu,
-                mass_kg * c.carry_acceleration * lever_m / (two_mu * c.torsion_radius))  # fmt: skip
+        f = max(load / two_mu, load * lever_m / (two_mu * c.torsion_radius))
     elif action is GripAction.HOLD_FOR_CUT:
         f = (mass_kg * GRAVITY + c.cut_force_n) / two_mu
     elif action is GripAction.PULL:
-        f = max(b.pull_force_n / two_mu,
-                mass_kg * (GRAVITY + c.carry_acceleration) / two_mu,
-                mass_kg * c.carry_acceleration * lever_m / (two_mu * c.torsion_radius))  # fmt: skip
+        f = max(b.pull_force_n / two_mu, load / two_mu, load * lever_m / (two_mu * c.torsion_radius))
     elif action is GripAction.TWIST:
         f = max(b.twist_torque_nm / (two_mu * 0.5 * stipe_diameter), b.pull_force_n / two_mu)
     else:
@@ -172,5 +175,5 @@ def MaxCarryAcceleration(grip_force_n: float, mass_kg: float, lever_m: float,
     c = config or GripPolicyConfig()
     cap = 2.0 * c.friction * grip_force_n / c.safety_factor
     a_weight = cap / mass_kg - GRAVITY
-    a_tip = cap * c.torsion_radius / (mass_kg * max(lever_m, 1e-6))
+    a_tip = cap * c.torsion_radius / (mass_kg * max(lever_m, 1e-6)) - GRAVITY
     return max(0.0, min(a_weight, a_tip))

@@ -123,6 +123,9 @@ class PlannerCore:
             squeeze is pressed harder the longer it is carried (pad pressure, control/README.md).
         crate_box: (lo, hi) [3] the robot crate's inside (floor at lo z), where a carried
             mushroom is lowered before it is let go; None: let go at the drop pose.
+        carry_accelerations: per mushroom, the largest acceleration of the hand its carry grip
+            holds [m/s^2] (`control.grip_policy.MaxCarryAcceleration`); the carry and the
+            lowering are slowed to it. None: not limited.
     Raises:
         ValueError: a setting out of range, or the drop pose out of the arm's reach.
     """
@@ -139,6 +142,7 @@ class PlannerCore:
         grip_forces: Optional[Sequence[float]] = None,
         carry_forces: Optional[Sequence[float]] = None,
         crate_box: Optional[tuple] = None,
+        carry_accelerations: Optional[Sequence[float]] = None,
     ):
         settings.validate("planner")
         self.crate_box = None if crate_box is None else tuple(np.asarray(x, dtype=float) for x in crate_box)
@@ -158,7 +162,9 @@ class PlannerCore:
         self.strategy = MakeStrategy(s.mode)
         self.grip_forces = None if grip_forces is None else [float(f) for f in grip_forces]
         self.carry_forces = None if carry_forces is None else [float(f) for f in carry_forces]
-        for name, forces in (("grip_forces", self.grip_forces), ("carry_forces", self.carry_forces)):
+        self.carry_accelerations = None if carry_accelerations is None else [float(a) for a in carry_accelerations]
+        for name, forces in (("grip_forces", self.grip_forces), ("carry_forces", self.carry_forces),
+                             ("carry_accelerations", self.carry_accelerations)):  # fmt: skip
             if forces is not None and not all(np.isfinite(f) and f > 0 for f in forces):
                 raise ValueError(f"{name} must be finite and > 0, got {forces}")
         self.q_drop = DropConfiguration(model, X_WDrop, self.q_home, margin=2.0 * s.static_margin)
@@ -187,6 +193,12 @@ class PlannerCore:
         st.diagnostics = dataclasses.replace(previous.diagnostics, ticks=previous.diagnostics.ticks + 1, task_ms=0.0,
                                              path_ms=0.0)
         return st
+
+    def CarryAcceleration(self, target: Optional[int]) -> Optional[float]:
+        """The hand's acceleration limit while `target` is carried [m/s^2], or None."""
+        if self.carry_accelerations is None or target is None or not 0 <= target < len(self.carry_accelerations):
+            return None
+        return self.carry_accelerations[target]
 
     def HeldCap(self, obs: Observation, target: int) -> Optional[tuple]:
         """The held mushroom's cap in the hand: (its centre in the grasp frame at the measured

@@ -46,7 +46,7 @@ class PlannerSystem(LeafSystem):
 
     Args:
         model, body_model, settings, q_home, X_WDrop, mushroom_geometries, grip_forces,
-            carry_forces, crate_box: those of `PlannerCore`.
+            carry_forces, crate_box, carry_accelerations: those of `PlannerCore`.
         num_robot_positions: n_r, positions of the robot model instance.
         finger_indices: the two finger positions within the robot instance's positions.
     """
@@ -65,12 +65,13 @@ class PlannerSystem(LeafSystem):
         grip_forces: Optional[Sequence[float]] = None,
         carry_forces: Optional[Sequence[float]] = None,
         crate_box: Optional[tuple] = None,
+        carry_accelerations: Optional[Sequence[float]] = None,
     ):
         super().__init__()
         self.core = PlannerCore(
             model, body_model, settings, q_home=q_home, X_WDrop=X_WDrop,
             mushroom_geometries=mushroom_geometries, grip_forces=grip_forces, carry_forces=carry_forces,
-            crate_box=crate_box,
+            crate_box=crate_box, carry_accelerations=carry_accelerations,
         )  # fmt: skip
         self.settings = settings
         self.n = self.core.n

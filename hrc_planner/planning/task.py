@@ -63,7 +63,7 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     if st.mode == Mode.CARRY:
         waypoints = path(park, fingers=CLOSED_FINGER, held=st.target, via=() if tp is None else tp.stages_out,
                          held_cap=st.held_cap)  # fmt: skip
-        return None if waypoints is None else wp.Reference(waypoints)
+        return None if waypoints is None else wp.HeldReference(waypoints, core.CarryAcceleration(st.target))
     if st.mode == Mode.LOWER and st.lower_to is not None:
         over = []
         # Still at the carry's height (not a re-timing on the way down): over the crate first.
@@ -71,7 +71,7 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
             over = [st.exit_via]
         # At free-space speed: the way down was checked against the crate, and the mushroom is
         # still in the hand (TOPP-RA brings it to rest at the release height).
-        return wp.Reference(np.vstack([q_cmd, *over, st.lower_to]))
+        return wp.HeldReference(np.vstack([q_cmd, *over, st.lower_to]), core.CarryAcceleration(st.target))
     if st.mode == Mode.IDLE and wp.TravelTime(start, park) <= PARK_TOLERANCE_S:
         # Near the hub already (out of the crate after a release): wait there.
         return wp.Reference(np.vstack([q_cmd, start])) if prefix else None

@@ -580,3 +580,18 @@ def TimeParameterizePath(
     return TimedTrajectory(
         traj, duration, path, s_t, config.backend, time.perf_counter() - t_start, k, refinements
     )
+
+
+def StretchTime(timed: TimedTrajectory, k: float) -> TimedTrajectory:
+    """`timed` traversed `k` >= 1 times slower along the same path: velocities / k,
+    accelerations / k^2 (a hold, or k = 1, is returned as it is)."""
+    if not (math.isfinite(k) and k >= 1.0):
+        raise ValueError(f"StretchTime: k must be finite and >= 1, got {k}")
+    if timed.path is None or k == 1.0:
+        return timed
+    s_t = timed.time_scaling.Clone()
+    s_t.ScaleTime(float(k))
+    return TimedTrajectory(
+        PathParameterizedTrajectory(timed.path, s_t), timed.duration * k, timed.path, s_t, timed.backend,
+        timed.solve_time_s, timed.time_stretch * k, timed.refinements,
+    )  # fmt: skip

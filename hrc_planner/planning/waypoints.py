@@ -20,7 +20,13 @@ from hrc_planner.planning.paths import PathPlanner
 from hrc_planner.planning.planning_model import PlanningModel
 from hrc_planner.planning.rendezvous import OrderGraspsAwayFrom
 from hrc_planner.planning.settings import PlannerConfig
-from hrc_planner.planning.timing import SampleJointPath, TimedTrajectory, TimeParameterizePath, TimingConfig
+from hrc_planner.planning.timing import (
+    SampleJointPath,
+    StretchTime,
+    TimedTrajectory,
+    TimeParameterizePath,
+    TimingConfig,
+)
 from hrc_planner.planning.types import TargetPlan
 
 _log = logging.getLogger(__name__)
@@ -42,6 +48,8 @@ GRASP_SLIDES_M = (0.0, 0.004, 0.008)
 # edge from the crate to a pre-grasp between the boards sweeps the hand through the bags, and a
 # search's path around them took 1.5-2 times the straight edge's travel time.
 STAGE_DISTANCES_M = (0.06, 0.12, 0.2, 0.3)
+# The spacing of the samples that measure a carried mushroom's acceleration in the hand [s].
+HAND_ACCELERATION_STEP_S = 0.01
 # What a grasp candidate's quality is worth against travel when the candidates of one mushroom
 # are ranked [s per unit of quality]: a grasp 0.1 less likely to hold is taken for 0.1 s less.
 QUALITY_SECONDS = 1.0
@@ -210,6 +218,27 @@ class Waypoints:
         ratio = min(1.0, self.slow_timing.velocity_scale / self.timing.velocity_scale)
         scales = [ratio if flag else 1.0 for flag in slow_segments]
         return TimeParameterizePath(waypoints, self.timing, segment_scales=scales)
+
+    def HandAcceleration(self, reference: TimedTrajectory, step: float = HAND_ACCELERATION_STEP_S) -> float:
+        """The grasp frame's peak translational acceleration along `reference` [m/s^2] (second
+        differences of its positions `step` apart)."""
+        if reference.path is None or reference.duration < 2.0 * step:
+            return 0.0
+        times = np.arange(0.0, reference.duration + step, step)
+        p = np.array([self.model.X_WG(q).translation() for q in reference.sample_positions(times)])
+        return float(np.max(np.linalg.norm(np.diff(p, 2, axis=0), axis=1)) / step**2)
+
+    def HeldReference(self, waypoints: np.ndarray, max_acceleration: Optional[float]) -> TimedTrajectory:
+        """The free-space reference of a carried mushroom, slowed uniformly (`StretchTime`) where
+        the hand would accelerate harder than the carry grip holds (`max_acceleration`
+        [m/s^2], None: no limit): the mushroom would slip or turn in the pads."""
+        reference = self.Reference(waypoints)
+        if max_acceleration is None:
+            return reference
+        peak = self.HandAcceleration(reference)
+        if peak <= max_acceleration:
+            return reference
+        return StretchTime(reference, float(np.sqrt(peak / max(max_acceleration, 1e-3))))
 
     def DescendReference(self, waypoints: np.ndarray) -> TimedTrajectory:
         """The straight approach [K, n] (pre-grasp ... grasp): at the free-space limits but for its

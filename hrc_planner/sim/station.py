@@ -37,7 +37,7 @@ from pydrake.systems.sensors import ApplyCameraConfig
 from hrc_planner.control.contacts import RobotAndStaticBodies
 from hrc_planner.control.damage import DamageMonitor
 from hrc_planner.control.grip_controller import ForceLimitedGripper
-from hrc_planner.control.grip_policy import GripAction, GripSetpointFor
+from hrc_planner.control.grip_policy import EstimateMushroomMass, GripAction, GripSetpointFor, MaxCarryAcceleration
 from hrc_planner.grasp.oracle import OracleGraspSource
 from hrc_planner.motion.predictor import ConstantVelocityPredictor, ZeroVelocityPredictor
 from hrc_planner.motion.system import MotionPredictorSystem, OraclePredictorSystem
@@ -52,6 +52,9 @@ from hrc_planner.skeleton.body import CapsuleBodyModel
 from hrc_planner.skeleton.frame import SkeletonFrame
 from hrc_planner.skeleton.joints import PICKING_21
 from hrc_planner.skeleton.picking import OPERATOR_PRESETS, PickingOperator
+
+# The slowest a carry is made for a grip that barely holds its mushroom's weight [m/s^2].
+MIN_CARRY_ACCELERATION = 1.0
 
 
 class ShelfState(LeafSystem):
@@ -392,6 +395,11 @@ def MakeHrcStation(
     finger_idx = tuple(
         instance_q.index(plant.GetJointByName(j, robot).position_start()) for j in M.PANDA_FINGER_JOINTS
     )
+    carry_forces = [
+        # Once it is off the bag: what the carry and the lowering need.
+        GripSetpointFor(GripAction.PLACE, spec.stipe_diameter, ctrl.grip_force_limit_n, scenario.grip_policy).force_n
+        for spec in specs
+    ]
     planner = builder.AddSystem(
         PlannerSystem(
             planning_model, body_model, scenario.planner, q_home=q_home, X_WDrop=X_WDrop,
@@ -403,11 +411,13 @@ def MakeHrcStation(
                                 scenario.grip_policy, breakaway=scenario.breakaway).force_n
                 for spec in specs
             ],
-            carry_forces=[
-                # Once it is off the bag: what the carry and the lowering need.
-                GripSetpointFor(GripAction.PLACE, spec.stipe_diameter, ctrl.grip_force_limit_n,
-                                scenario.grip_policy).force_n
-                for spec in specs
+            carry_forces=carry_forces,
+            # The hand accelerates no harder than that grip holds (the mushroom's mass and lever
+            # estimated from its stipe, as the grip is sized).
+            carry_accelerations=[
+                max(MIN_CARRY_ACCELERATION, MaxCarryAcceleration(f, *EstimateMushroomMass(spec.stipe_diameter),
+                                                                 scenario.grip_policy))
+                for f, spec in zip(carry_forces, specs)
             ],  # fmt: skip
         )
     )  # fmt: skip
