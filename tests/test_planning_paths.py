@@ -254,12 +254,11 @@ def test_certify_rejects_a_motion_through_the_board(board_model):
     assert not Certify(planner.core, st, obs, deeper, 0.0, 0.5, meeting=False).certified
 
 
-@pytest.fixture(scope="module")
-def crate_model():
+def _CrateModel(xyz):
     from hrc_planner.sim.scenario import CrateConfig
     from hrc_planner.sim.workcell import MakeCrateSdf
 
-    crate = CrateConfig(xyz=[0.75, 0.0, 0.45], size=[0.30, 0.22, 0.12])
+    crate = CrateConfig(xyz=list(xyz), size=[0.30, 0.22, 0.12])
 
     def add(plant):
         arm = M.AddPanda(plant).arm
@@ -268,6 +267,11 @@ def crate_model():
         return arm
 
     return PlanningModel(add, M.PANDA_ARM_JOINTS, M.PANDA_GRASP_FRAME, finalize_callback=M.ApplyPandaCollisionFilters), crate
+
+
+@pytest.fixture(scope="module")
+def crate_model():
+    return _CrateModel([0.75, 0.0, 0.45])
 
 
 def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile(crate_model):
@@ -382,21 +386,6 @@ def test_the_search_starts_from_a_start_a_hair_past_a_joint_limit(board_model):
     assert result.method == "rrt_connect" and result.waypoints is not None
     np.testing.assert_allclose(result.waypoints[0], Q_A)
     np.testing.assert_allclose(result.waypoints[-1], Q_B)
-
-
-def _CrateModel(xyz):
-    from hrc_planner.sim.scenario import CrateConfig
-    from hrc_planner.sim.workcell import MakeCrateSdf
-
-    crate = CrateConfig(xyz=list(xyz), size=[0.30, 0.22, 0.12])
-
-    def add(plant):
-        arm = M.AddPanda(plant).arm
-        (inst,) = M.MakeParser(plant).AddModelsFromString(MakeCrateSdf(crate), "sdf")
-        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("crate", inst), RigidTransform(crate.xyz))
-        return arm
-
-    return PlanningModel(add, M.PANDA_ARM_JOINTS, M.PANDA_GRASP_FRAME, finalize_callback=M.ApplyPandaCollisionFilters), crate
 
 
 @pytest.mark.parametrize("where", ["in_front", "behind"])
