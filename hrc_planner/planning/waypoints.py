@@ -60,7 +60,7 @@ def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingCo
 
     Free space at 85 % of the joint speeds and 90 % of their accelerations: the QP, which tracks
     the reference at the full limits, keeps a margin to catch up after a slowed tick. At the
-    full limits the robot-operator clearance fell to 0.033 m once in 8 runs (below `d_stop`;
+    full limits the robot-operator clearance fell to 0.033 m once in 10 runs (below `d_stop`;
     seed 3, 60 s) where at these it stayed above 0.11 m. The stretches at the stipe (the last part of
     the straight approach, the break-away) at 25 % of the speeds, 60 % of the accelerations (a
     pad that meets a stipe off its grasp point meets it slowly)."""
