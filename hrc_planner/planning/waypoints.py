@@ -441,14 +441,14 @@ class Waypoints:
         """
         candidates = [g for g in grasps if g.mushroom_id == mushroom]
         ordered = OrderGraspsAwayFrom(candidates, away_from)
-        if away_from is None and len(ordered) > 1:
-            ordered = self._ByTravel(ordered)
         key = (mushroom, None)
         if away_from is not None and ordered:
             key = (mushroom, tuple(np.round(ordered[0].X_WG.rotation().col(2), 1)))
         if accept is None and cache is not None and key in cache:
             return cache[key], 0.0
         start = time.perf_counter()
+        if away_from is None and len(ordered) > 1:
+            ordered = self._ByTravel(ordered)  # its IK only for a plan not cached
         plan = None
         seeds = _Distinct([self.q_hub, q_seed, self.q_home])
         for g in ordered:
