@@ -221,3 +221,27 @@ def test_held_skeleton_is_the_pose_of_the_last_update():
     op = source.operator(context)
     assert frame.time == pytest.approx(op.time) and frame.time == pytest.approx(1.0)
     np.testing.assert_allclose(frame.joints, op.pose(op.time))
+
+
+def test_oracle_predictor_reads_the_operator_as_it_runs():
+    # The oracle's prediction is the source's own operator (its state in the context), not the
+    # operator the source was built from: after 1.5 s the operator walks and reaches, and the
+    # prediction made then equals the true poses at its times.
+    from hrc_planner.motion.system import OraclePredictorSystem
+
+    builder = DiagramBuilder()
+    targets, approach = default_picking_layout(seed=0)
+    op = PickingOperator(OperatorConfig(seed=2), targets, approach)
+    source = builder.AddSystem(OperatorSource(op))
+    oracle = builder.AddSystem(OraclePredictorSystem(None, PICKING_21, horizon=10, frame_dt=0.04, rate_hz=25.0))
+    builder.Connect(source.GetOutputPort("operator_plan"), oracle.GetInputPort("operator_plan"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(1.5)
+    context = simulator.get_context()
+    pred = oracle.GetOutputPort("predicted_motion").Eval(oracle.GetMyContextFromRoot(context))
+    src_context = source.GetMyContextFromRoot(context)
+    assert 1.5 - 0.04 < pred.times[0] - 0.04 <= 1.5  # made at the last 25 Hz update
+    np.testing.assert_allclose(pred.joints, source.FuturePoses(src_context, pred.times), atol=1e-9)
+    # The operator has moved: the prediction is not the pose it started in.
+    assert np.linalg.norm(pred.joints[-1] - op.pose(0.0), axis=1).max() > 0.05

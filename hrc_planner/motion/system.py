@@ -9,7 +9,7 @@ of its held-out residual.
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -121,16 +121,25 @@ class OraclePredictorSystem(LeafSystem):
     """The true future of the operator as the 'prediction' (an upper bound for the study); its
     spread is zero (it makes no error).
 
+    Input ports (only with `future` None):
+        operator_plan: abstract, an object whose `poses(times [H])` gives [H, J, 3] the true
+            joint positions at those times (the simulated operator as it is at the update, e.g.
+            `OperatorSource`'s `operator_plan` output).
+
     Args:
-        future: callable(times [H]) -> [H, J, 3], the true joint positions at those times.
+        future: callable(times [H]) -> [H, J, 3], the true joint positions at those times; None
+            reads them from the `operator_plan` input.
         joint_names: the skeleton's joint names.
         horizon, frame_dt, rate_hz: as for MotionPredictorSystem.
     """
 
-    def __init__(self, future: Callable[[np.ndarray], np.ndarray], joint_names, horizon=25,
+    def __init__(self, future: Optional[Callable[[np.ndarray], np.ndarray]], joint_names, horizon=25,
                  frame_dt=0.04, rate_hz=25.0):  # fmt: skip
         super().__init__()
         self.future = future
+        self._plan = None
+        if future is None:
+            self._plan = self.DeclareAbstractInputPort("operator_plan", AbstractValue.Make(object()))
         self.joint_names = tuple(joint_names)
         self.horizon, self.frame_dt = horizon, frame_dt
         J = len(self.joint_names)
@@ -142,6 +151,7 @@ class OraclePredictorSystem(LeafSystem):
     def _Update(self, context, state):
         times = context.get_time() + self.frame_dt * np.arange(1, self.horizon + 1)
         spread = np.zeros((self.horizon, len(self.joint_names)))
+        future = self.future if self._plan is None else self._plan.Eval(context).poses
         state.get_mutable_abstract_state(self._prediction).set_value(
-            PredictedMotion(times, self.future(times), self.joint_names, spread=spread, model="oracle")
+            PredictedMotion(times, future(times), self.joint_names, spread=spread, model="oracle")
         )

@@ -97,6 +97,8 @@ class OperatorSource(LeafSystem):
             `interpolate=False` the pose of the last update, held (stale by up to one period,
             but cached between updates, so SceneGraph poses are recomputed only at updates).
         operator_status: abstract `OperatorStatus`.
+        operator_plan: abstract `PickingOperator`, the operator as of its last update (its
+            committed plan: what an oracle predictor reads; do not mutate it).
 
     Args:
         operator: the operator at its start (its last update time is the start time), or an
@@ -145,6 +147,12 @@ class OperatorSource(LeafSystem):
             self.CalcStatus,
             prerequisites_of_calc=state_ticket,
         )
+        self.DeclareAbstractOutputPort(
+            "operator_plan", lambda: AbstractValue.Make(op), self.CalcPlan, prerequisites_of_calc=state_ticket
+        )
+
+    def CalcPlan(self, context, output):
+        output.set_value(self.operator(context))
 
     def operator(self, context) -> PickingOperator:
         """The operator held in `context` (read only: mutate a copy)."""

@@ -305,9 +305,9 @@ def MakeHrcStation(
     predictor = None
     if operator is not None:
         if pc.kind == "oracle":
-            predictor = builder.AddSystem(
-                OraclePredictorSystem(operator.poses, PICKING_21, pc.horizon, pc.frame_dt, pc.rate_hz)
-            )
+            # The operator as the simulation runs it (its state in the source's context).
+            predictor = builder.AddSystem(OraclePredictorSystem(None, PICKING_21, pc.horizon, pc.frame_dt, pc.rate_hz))
+            builder.Connect(source.GetOutputPort("operator_plan"), predictor.GetInputPort("operator_plan"))
         else:
             if pc.kind == "constant_velocity":
                 model = ConstantVelocityPredictor(pc.horizon, pc.frame_dt, pc.history)
