@@ -120,12 +120,28 @@ real_operator_motion:
     arm_motion: cmu
 
 # The robot goes for the mushroom the operator's hand is heading for, arrives at its grasp on
-# the side away from the hand when the hand does, and holds the stipe while the operator cuts.
+# the side away from the hand when the hand does, and holds the stipe while the operator twists
+# the cap off. The robot works the whole shelf (it meets the operator's hand on the operator's
+# side); the operator shares its target with the robot (it is not told to leave it) and, with
+# the cap gripped, waits up to 3 s for the robot's jaws before it twists
+# (hrc_planner.skeleton.picking.PickingOperator, "Co-picking").
 co_picking:
   <<: *defaults
+  robot:
+    <<: *robot
+    zone_x_min: null
+  operator:
+    <<: *operator
+    sees_robot_target: false
+    partner_wait_s: 3.0
+    grip: cap
+    zone_x_min: 0.2
+    zone_x_max: 0.6
   planner:
     <<: *planner
     mode: co_picking
+    hand_allowance: 0.01
+    intent: {min_hand_speed: 0.2}
 
 # The robot meets the operator's resting hand to take a picked mushroom to its crate.
 handover:

@@ -95,6 +95,8 @@ def test_removed_mushroom_is_not_matched():
     moved[0, :3] += [0.0, -0.05, 0.02]  # in the gripper, on its way out
     assert Present(s, moved).tolist() == [False, True]
     assert Present(s, caps, status=np.array([0, 2])).tolist() == [True, False]
+    # The operator's hand on a cap leaves the mushroom on its bag (GRIPPED_BY_OPERATOR, 5).
+    assert Present(s, caps, status=np.array([5, 1])).tolist() == [True, False]
     assert Present(s, caps[:1]).tolist() == [True, False]  # no cap reported: not on the shelf
     g = _detected(_on_stipe(0, 0.6))
     (out,), reasons = MatchGrasps([g], s, present=Present(s, moved))

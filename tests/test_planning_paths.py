@@ -186,6 +186,47 @@ def test_certify_refuses_standing_in_the_way_and_allows_an_evasion(free_model):
     assert Certify(planner.core, st, obs, evade, 0.0, 0.4, meeting=False).certified
 
 
+def test_certify_at_a_meeting_keeps_half_the_hand_allowance_from_the_hand(free_model):
+    """At a meeting point the partner capsules (the arms) are kept `hand_allowance` / 2 away,
+    not inflated by the sensing uncertainty; elsewhere the hand keeps d_stop plus it."""
+    from pydrake.trajectories import PiecewisePolynomial
+    from scipy.optimize import brentq
+
+    from hrc_planner.planning.robot_model import SphereCapsuleDistances
+
+    planner = _Planner(free_model, hand_allowance=0.02)
+    core, m = planner.core, free_model
+    m.kinematics.SetArmPositions(m.plant_context, Q_HOME)
+    p_WS, _ = m.kinematics.Calc(m.plant_context)
+    p_G = m.X_WG(Q_HOME).translation()
+    names = ("r_wrist", "r_hand", "r_fingertip")
+    arm = [PICKING_21.index(n) for n in names]
+
+    def body(y):
+        """Far in front of the gripper (+y, away from the arm) but for the right hand, held out
+        toward it with its fingertip at `y` in front of the grasp frame."""
+        joints = np.tile(p_G + np.array([0.0, 2.0, 0.0]), (21, 1))
+        joints[arm] = p_G + np.array([[0.0, y + 0.15, 0.0], [0.0, y + 0.05, 0.0], [0.0, y, 0.0]])
+        return joints
+
+    def hand_gap(y):
+        a, b, r = core.view.body.segments(body(y))
+        return SphereCapsuleDistances(p_WS, m.spheres.radius, a, b, r)[0].min()
+
+    # The arm moves in to Q_HOME over 0.3 s, from a few centimetres farther back.
+    q_back = Q_HOME + np.array([0.0, -0.08, 0.0, -0.08, 0.0, 0.0, 0.0])
+    assert m.X_WG(q_back).translation()[1] < p_G[1] - 0.01
+    move = PiecewisePolynomial.FirstOrderHold([0.0, 0.3], np.column_stack([q_back, Q_HOME]))
+    obs = Observation(time=0.0, q=q_back, fingers=np.array([0.04, 0.04]))
+    for gap, ok in ((0.015, True), (0.004, False)):
+        y = brentq(lambda yy, g=gap: hand_gap(yy) - g, 0.0, 0.5, xtol=1e-5)
+        pred = PredictedMotion(0.04 * np.arange(26), np.repeat(body(y)[None], 26, 0), PICKING_21)
+        st = PlannerState(prediction=pred, trajectory=move)
+        assert Certify(core, st, obs, move, 0.0, 0.3, meeting=True).certified == ok, gap
+        # Not meeting: the hand is kept d_stop and the uncertainty away like the rest of the body.
+        assert not Certify(core, st, obs, move, 0.0, 0.3, meeting=False).certified
+
+
 def test_an_uncertified_command_brakes_along_the_last_plan_and_is_counted(free_model, monkeypatch):
     """Whatever the gate refuses is never sent: the arm brakes along its last certified plan to
     rest, the stop is counted once however many ticks it lasts, and certified commands resume."""

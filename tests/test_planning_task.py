@@ -218,6 +218,7 @@ def test_the_operator_taking_the_target_sends_the_robot_back():
     assert st.mode == Mode.RETREAT and 0 not in st.failed  # given up, not failed
 
 
+
 def test_disabled_planner_stays_idle():
     core = FakeCore(PlannerConfig(enabled=False), Chooses(0, Waypoint()))
     st = PlannerState()
@@ -231,6 +232,8 @@ def test_co_picking_holds_the_stipe_until_the_operator_detaches_it():
     q = Waypoint().descend[-1]
     StepTask(core, st, Obs(1.0, q, [ON_BAG]), q)
     assert st.mode == Mode.GRIP and st.detach_request is None  # no pulling: the operator cuts
+    StepTask(core, st, Obs(1.05, q, [MushroomStatus.GRIPPED_BY_OPERATOR]), q)
+    assert st.mode == Mode.GRIP  # the operator's hand on the cap: held on, it twists it off
     StepTask(core, st, Obs(1.1, q, [TAKEN]), q)
     assert st.mode == Mode.RELEASE
     StepTask(core, st, Obs(1.7, q, [TAKEN]), q)

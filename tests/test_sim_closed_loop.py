@@ -56,3 +56,14 @@ def test_bench_planner_smoke():
 def test_bench_simulate_smoke():
     summary = _LastJson([sys.executable, "bench/simulate.py", "--duration", "2"], 600)
     assert summary["real_time_factor"] > 0.0
+
+
+@pytest.mark.slow
+def test_co_picking_with_the_true_future_holds_a_stipe_for_the_operator(tmp_path):
+    """`co_picking`, seed 0, 60 s, with the oracle predictor: the robot holds the stipe of a
+    mushroom the operator twists off, without touching the operator or damaging a mushroom."""
+    m = _LastJson([sys.executable, "-m", "hrc_planner.cli", "simulate", "--scenario-name", "co_picking",
+                   "--policy", "oracle", "--seed", "0", "--duration", "60", "--meshcat", "off", "--json",
+                   "--out", str(tmp_path / "run")], 1800)  # fmt: skip
+    assert m["co_picks"] >= 1 and m["operator_partner_wait_s"] > 0.0
+    assert m["robot_operator_contacts"] == 0 and m["damage_rate"] == 0.0 and m["robot_static_contacts"] == 0

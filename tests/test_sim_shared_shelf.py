@@ -217,6 +217,18 @@ def test_sees_robot_target_decides_whether_the_operator_may_pick_it(layout, sees
     assert (op.current_target == robot_target) == (not sees)
 
 
+def test_shelf_state_gives_the_robot_task_to_the_operator():
+    from hrc_planner.sim.station import ShelfState
+
+    shelf = ShelfState(4)
+    context = shelf.CreateDefaultContext()
+    np.testing.assert_array_equal(shelf.GetOutputPort("robot_task").Eval(context), [-1, -1])
+    shelf.SetStatus(context, np.zeros(4, dtype=int), np.zeros(4, dtype=bool), going_for=2, holds=None)
+    np.testing.assert_array_equal(shelf.GetOutputPort("robot_task").Eval(context), [2, -1])
+    shelf.SetStatus(context, np.zeros(4, dtype=int), np.zeros(4, dtype=bool), going_for=2, holds=2)
+    np.testing.assert_array_equal(shelf.GetOutputPort("robot_task").Eval(context), [2, 2])
+
+
 # ---------------------------------------------------------------------------------------------
 # The scenario.
 
@@ -250,6 +262,26 @@ def test_shared_shelf_loads_and_shares_the_shelf():
         op.reaction_time_s, op.switch_probability, op.hesitation_max_s)  # fmt: skip
 
 
+def test_co_picking_shares_its_target_and_waits_for_the_jaws():
+    from hrc_planner.sim.scenario import LoadScenario
+    from hrc_planner.sim.station import OperatorGripPoint, _OperatorConfig
+    from hrc_planner.sim.workcell import SampleMushrooms
+
+    sc = LoadScenario(scenario_name="co_picking")
+    op = sc.operator
+    # The robot goes for the operator's target on the whole shelf; the operator is not told to
+    # leave it, works where both reach, waits for the jaws and takes the cap.
+    assert sc.robot.zone_x_min is None and op.sees_robot_target is False
+    assert op.zone_x_min is not None and op.zone_x_min < op.zone_x_max and op.grip == "cap"
+    assert _OperatorConfig(sc).partner_wait_s == op.partner_wait_s > 0
+    assert LoadScenario(scenario_name="default").operator.partner_wait_s == 0.0
+    spec = SampleMushrooms(sc.shelf, sc.mushrooms)[0]
+    # The palm is out beyond the cap's face, on the stipe's axis; the stipe grip a third out.
+    beyond = np.dot(OperatorGripPoint(spec, "cap") - spec.p_WCap, spec.stipe_axis_W)
+    assert beyond == pytest.approx(0.5 * spec.cap_thickness + 0.02)
+    np.testing.assert_allclose(OperatorGripPoint(spec, "stipe"), spec.p_WStipe(0.3))
+
+
 @pytest.mark.parametrize(
     "text, key",
     [
@@ -261,6 +293,8 @@ def test_shared_shelf_loads_and_shares_the_shelf():
         ("{operator: {reaction_time_sigma: 3.0}}", "operator.reaction_time_sigma: in \\[0, 1\\]"),
         ("{operator: {switch_probability: 1.2}}", "operator.switch_probability: in \\[0, 1\\]"),
         ("{operator: {hesitation_max_s: 0.0}}", "operator.hesitation_max_s: must be > 0"),
+        ("{operator: {partner_wait_s: -1.0}}", "operator.partner_wait_s: in \\[0, 10\\] s"),
+        ("{operator: {grip: thumb}}", "operator.grip: must be 'stipe' or 'cap'"),
         ("{operator: {hesitation_max_s: soon}}", "operator.hesitation_max_s: expected a finite number"),
         ("{operator: {choice_temperature: -1.0}}", "operator.choice_temperature: in \\[0, 2\\] m"),
     ],

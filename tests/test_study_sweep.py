@@ -151,6 +151,7 @@ def test_killed_sweep_resumes_only_missing_runs(tmp_path):
     assert set(summary["policies"]["reactive"]) == {
         "throughput_per_min", "cycle_time_s", "interaction_delay_s", "damage_rate", "drop_rate",
         "min_separation_m", "safety_stops", "conflicts", "robot_retreats", "operator_hesitation_s",
+        "co_picks", "operator_partner_wait_s",
     }  # fmt: skip
     assert SweepStore(out).Done() == {s.run_id for s in MakeGrid(["manual", "reactive"], range(2), 2.0)}
     for i, text in before.items():  # kept as they were (a rerun would rewrite wall_s at least)

@@ -126,8 +126,8 @@ class MatchConfig:
 def Present(stipes: StipeGeometry, caps: Optional[np.ndarray] = None, status=None,
             cap_tolerance: float = 0.01) -> np.ndarray:  # fmt: skip
     """[M] bool: the mushrooms still on their bags, by the tracked caps ([N, 4] centre and
-    radius, rows = ids) near their laid-out place and, when given, `status` (0 = on the bag,
-    hrc_planner.planning.types.MushroomStatus.ON_BAG)."""
+    radius, rows = ids) near their laid-out place and, when given, `status` (0 or 5 = on the
+    bag, hrc_planner.planning.types.ON_ITS_BAG: free, or the operator's hand on it)."""
     n = len(stipes)
     present = np.ones(n, bool)
     if caps is not None:
@@ -139,7 +139,7 @@ def Present(stipes: StipeGeometry, caps: Optional[np.ndarray] = None, status=Non
         status = np.asarray(status).reshape(-1)
         k = min(n, len(status))
         present[k:] = False
-        present[:k] &= status[:k] == 0
+        present[:k] &= np.isin(status[:k], (0, 5))
     return present
 
 

@@ -6,7 +6,11 @@ collision checker at zero padding), and sample by sample against the operator's 
 predicted for each time, inflated by the human's position uncertainty and by the prediction's
 spread at that time. A motion is certified when it touches nothing static (or, where the arm
 already touches, goes no deeper) and never brings the robot closer to the operator than
-`d_stop` (or, where it already is closer, not closer than it is), or, where the operator is
+`d_stop` (or, where it already is closer, not closer than it is; at a meeting point, the
+operator's partner capsules, its arms, half the `hand_allowance`, widened by the spread only:
+there the robot meets the hand deliberately, power and force limited as ISO/TS 15066 has it for
+intended contact, and the sensing uncertainty of separation monitoring would keep the jaws 5 cm
+off a hand that holds the same mushroom), or, where the operator is
 predicted to come closer whatever the arm does, when it keeps more margin than braking would
 (an evasion). An uncertified command is never executed: the arm brakes along the last certified plan (a protective stop after ISO 10218-1 /
 ISO/TS 15066), which was itself certified through its own braking.
@@ -88,8 +92,8 @@ def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: fl
         return Verdict(True)
     body = core.view.body
     # [T, C]: the uncertainty of the human's position, and the prediction's own error at each time.
-    inflate = s.separation.human_uncertainty + core.view.SpreadAt(pred, times)
     partner = core.view.PartnerMask(len(body.capsules), meeting)
+    inflate = np.where(partner, 0.0, s.separation.human_uncertainty) + core.view.SpreadAt(pred, times)
     threshold = np.where(partner, 0.5 * s.hand_allowance, s.d_stop)
     poses = [body.segments(pred.all_at(tk)) for tk in times]
 

@@ -35,7 +35,7 @@ from hrc_planner.planning.safety import SeparationMonitor
 from hrc_planner.planning.settings import PlannerConfig
 from hrc_planner.planning.strategies import MakeStrategy, OperatorIntent, Rescan
 from hrc_planner.planning.task import PhaseReference, StepTask
-from hrc_planner.planning.types import Mode, MushroomStatus, Observation, Plan, PlannerState
+from hrc_planner.planning.types import ON_ITS_BAG, Mode, MushroomStatus, Observation, Plan, PlannerState
 from hrc_planner.planning.waypoints import Waypoints
 from hrc_planner.robot import PANDA_TCP_FRAME
 from hrc_planner.skeleton.body import CapsuleBodyModel
@@ -292,7 +292,7 @@ class PlannerCore:
 
         if not st.evading:
             StepTask(self, st, obs, q_cmd)
-        Rescan(st, frozenset(m for m, x in enumerate(obs.status) if x != MushroomStatus.ON_BAG), obs.caps)
+        Rescan(st, frozenset(m for m, x in enumerate(obs.status) if x not in ON_ITS_BAG), obs.caps)
         meeting = self.strategy.IsMeeting(st.mode)
         if meeting and operator is not None:
             offsets = self.view.MarginOffsets(np.shape(operator.radius)[-1], True, s.d_safe, s.hand_allowance)

@@ -56,6 +56,10 @@ class IntentConfig:
         velocity_window: time span of samples used to estimate the hand velocity, s.
         min_approach_speed: below this approach speed the hand is not arriving, m/s.
         min_probability: the most likely target is reported only from this probability on.
+        min_hand_speed: of the operator's two hands, one moving slower than this over the first
+            `velocity_window` of its predicted path gives no intent (`strategies.OperatorIntent`):
+            a hanging hand, extrapolated from noisy observations, heads nowhere in particular
+            but can score a confident heading. 0 asks every hand, m/s.
     """
 
     progress_scale: float = 0.05
@@ -68,6 +72,7 @@ class IntentConfig:
     velocity_window: float = 0.1
     min_approach_speed: float = 0.02
     min_probability: float = 0.0
+    min_hand_speed: float = 0.0
 
     def __post_init__(self):
         positive = (
@@ -82,6 +87,7 @@ class IntentConfig:
             "capture_weight",
             "arrival_tolerance",
             "min_approach_speed",
+            "min_hand_speed",
         )
         for name in positive:
             v = getattr(self, name)

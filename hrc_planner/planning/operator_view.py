@@ -58,7 +58,7 @@ class OperatorView:
                       np.array([index[c.joint_b] for c in body.capsules], int))  # fmt: skip
         # The operator's partner capsules at a meeting point: hands and forearms.
         self.hand_capsules = np.array(
-            [i for i, c in enumerate(body.names) if c.endswith("_hand") or c.endswith("_forearm")], int
+            [i for i, c in enumerate(body.names) if c.endswith(("_hand", "_forearm", "_upper_arm"))], int
         )
 
     def BodyJoints(self, names, joints) -> Optional[np.ndarray]:

@@ -66,6 +66,11 @@ class PlannerConfig:
         meeting_min_rate: slowest progress rate used to wait for a meeting time.
         co_grip_timeout_s: co-picking: let go when the operator has not detached by then [s].
         co_picking_reach_radius: a predicted hand path this close to a mushroom reaches it [m].
+        co_picking_lead_s: co-picking: the operator's target is taken from its intent only
+            when the hand is predicted there within this time (a hand carried along by walking
+            points at far mushrooms it reaches much later, or never) [s].
+        co_picking_retry_s: co-picking: a mushroom no clean meeting was found for (the
+            operator's body in the way as predicted then) is tried again after this long [s].
         handover_standoff: grasp frame in front of the resting hand [m].
         handover_rest_tolerance: a predicted hand within this of its end is at rest [m].
         release_clearance: the carried mushroom's lowest point is lowered to this height above
@@ -106,6 +111,8 @@ class PlannerConfig:
     meeting_min_rate: float = 0.15
     co_grip_timeout_s: float = 5.0
     co_picking_reach_radius: float = 0.08
+    co_picking_lead_s: float = 2.5
+    co_picking_retry_s: float = 0.5
     handover_standoff: float = 0.10
     handover_rest_tolerance: float = 0.01
     release_clearance: float = 0.012
@@ -139,7 +146,7 @@ class PlannerConfig:
         check(self.timing_backend in TIMING_BACKENDS, "timing_backend", f"one of {TIMING_BACKENDS}")
         for name in ("pregrasp_distance", "lift_distance", "grip_force_n", "grip_time_s",
                      "release_time_s", "stall_timeout_s", "relink_s", "co_grip_timeout_s",
-                     "co_picking_reach_radius", "handover_standoff", "handover_rest_tolerance",
+                     "co_picking_reach_radius", "co_picking_lead_s", "co_picking_retry_s", "handover_standoff", "handover_rest_tolerance",
                      "release_clearance"):  # fmt: skip
             check(getattr(self, name) > 0, name, "must be > 0")
         for name in ("max_prediction_age_s", "operator_claim_radius", "operator_keepout", "spread_sigmas",

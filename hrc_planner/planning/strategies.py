@@ -32,7 +32,7 @@ from hrc_planner.planning.operator_view import HANDS, HandPath, HandPaths, InKee
 from hrc_planner.planning.rendezvous import HandRest, ReachArrival
 from hrc_planner.planning.robot_model import SphereCapsuleDistances
 from hrc_planner.planning.settings import PLANNER_MODES
-from hrc_planner.planning.types import Intent, Mode, MushroomStatus, Observation, PlannerState, TargetPlan
+from hrc_planner.planning.types import ON_ITS_BAG, Intent, Mode, MushroomStatus, Observation, PlannerState, TargetPlan
 
 _log = logging.getLogger(__name__)
 ON_BAG, TAKEN = MushroomStatus.ON_BAG, MushroomStatus.TAKEN_BY_OPERATOR
@@ -41,16 +41,29 @@ ON_BAG, TAKEN = MushroomStatus.ON_BAG, MushroomStatus.TAKEN_BY_OPERATOR
 Choice = tuple
 
 
-def GraspPoints(grasps, status=None) -> dict:
-    """mushroom id -> [k, 3] grasp positions of its candidates (on their bags, when `status`
-    is given)."""
+def GraspPoints(grasps, status=None, on_bag=(ON_BAG,)) -> dict:
+    """mushroom id -> [k, 3] grasp positions of its candidates (when `status` is given, of
+    those whose status is in `on_bag`: free on their bags by default)."""
     points: dict[int, list] = {}
     for g in grasps:
         m = g.mushroom_id
-        if m is None or (status is not None and (m >= len(status) or status[m] != ON_BAG)):
+        if m is None or (status is not None and (m >= len(status) or status[m] not in on_bag)):
             continue
         points.setdefault(m, []).append(g.X_WG.translation())
     return {m: np.array(p) for m, p in points.items()}
+
+
+def HandSpeed(prediction, hand: str, window: float) -> float:
+    """Mean speed [m/s] of a predicted hand over the first `window` seconds of its path (0
+    without two valid samples in it)."""
+    t = np.asarray(prediction.times, dtype=float)
+    x = HandPath(prediction, hand)
+    ok = np.all(np.isfinite(x), axis=1) & np.isfinite(t)
+    t, x = t[ok], x[ok]
+    if t.size < 2:
+        return 0.0
+    k = int(np.clip(np.searchsorted(t, t[0] + window, side="left"), 1, t.size - 1))
+    return float(np.linalg.norm(x[k] - x[0]) / (t[k] - t[0]))
 
 
 def OperatorIntent(obs: Observation, prediction, config) -> tuple[Intent, Optional[str]]:
@@ -61,7 +74,7 @@ def OperatorIntent(obs: Observation, prediction, config) -> tuple[Intent, Option
     points = GraspPoints(obs.grasps)
     ids, targets = [], []
     for m in range(len(obs.status)):
-        if obs.status[m] != ON_BAG:
+        if obs.status[m] not in ON_ITS_BAG:  # a hand on a cap is at its target
             continue
         if m in points:
             targets.append(points[m].mean(axis=0))
@@ -76,6 +89,8 @@ def OperatorIntent(obs: Observation, prediction, config) -> tuple[Intent, Option
     for h in HANDS:
         if h not in prediction.joint_names:
             continue
+        if config.min_hand_speed > 0 and HandSpeed(prediction, h, config.velocity_window) < config.min_hand_speed:
+            continue  # a hand at rest heads nowhere
         try:
             it = EstimateIntent(prediction.times, HandPath(prediction, h), np.array(targets), target_ids=ids,
                                 config=config)  # fmt: skip
@@ -260,7 +275,10 @@ class CoPicking(Strategy):
         def reached(m) -> bool:
             """Whether a predicted hand gets within the reach radius of m (sets the hand)."""
             points = [g.X_WG.translation() for g in grasps if g.mushroom_id == m]
-            if m is None or m >= len(status) or status[m] != ON_BAG or m in st.failed or not points:
+            # Free, or the operator's hand already on its cap (the robot holds the stipe then).
+            if m is None or m >= len(status) or status[m] not in ON_ITS_BAG or m in st.failed or not points:
+                return False
+            if obs.time < st.retry_at.get(m, -np.inf):
                 return False
             centre = np.mean(points, axis=0)
             closest = {h: float(np.nanmin(np.linalg.norm(HandPath(pred, h) - centre, axis=1)))
@@ -270,9 +288,14 @@ class CoPicking(Strategy):
             st.intent_hand = min(closest, key=closest.get)
             return closest[st.intent_hand] <= s.co_picking_reach_radius
 
-        # The intent's target when a predicted hand gets there (not a hand carried along by
-        # walking); else a predicted hand that comes to rest at a mushroom within the horizon.
-        m = OperatorTarget(st, s.intent_probability)
+        # The intent's confident target when a predicted hand passes within the reach radius of
+        # it (`reached`; a path extrapolated past its end arrives nowhere, but passes it), unless
+        # the arrival is far off (a hand carried along by walking); else a predicted hand that
+        # comes to rest at a mushroom within the horizon.
+        it = st.intent
+        m = it.target_id if it.probabilities.get(it.target_id, 0.0) >= s.intent_probability else None
+        if m is not None and it.expected_arrival_time is not None and it.expected_arrival_time - obs.time > s.co_picking_lead_s:
+            m = None
         if not reached(m):
             m = self.PredictedGrip(core, pred, grasps, status)
             if not reached(m):
@@ -300,8 +323,8 @@ class CoPicking(Strategy):
         tp, ms = core.waypoints.ForMushroom(m, grasps, q_cmd, cache=st.ik_cache, removed=st.removed,
                                             away_from=arm, accept=clear_of_operator)  # fmt: skip
         st.diagnostics.task_ms += ms
-        if tp is None:
-            MarkUnplannable(st, m)
+        if tp is None:  # not with the operator where it is now: later, maybe
+            st.retry_at = {**st.retry_at, m: obs.time + s.co_picking_retry_s}
             return None
         return m, tp, meeting
 
@@ -310,7 +333,7 @@ class CoPicking(Strategy):
         """The mushroom of the earliest predicted reach that comes to rest at a mushroom on its
         bag, or None."""
         best = (np.inf, None)
-        points = GraspPoints(grasps, status)
+        points = GraspPoints(grasps, status, ON_ITS_BAG)
         for h in HANDS:
             if h not in pred.joint_names:
                 continue
@@ -334,13 +357,15 @@ class CoPicking(Strategy):
         return st.intent.expected_arrival_time
 
     def GiveUp(self, core, st, obs):
-        if obs.status[st.target] != ON_BAG:
+        if obs.status[st.target] not in ON_ITS_BAG:
             return True  # the operator was quicker: back out the way it came
         return None
 
     def HoldsForOperator(self, core, st, obs):
-        # Hold the stipe while the operator detaches it; then let go.
-        return bool(obs.status[st.target] != ON_BAG or obs.time - st.mode_start >= core.settings.co_grip_timeout_s)
+        # Hold the stipe while the operator twists the cap off (it is off its bag then); then
+        # let go.
+        detached = obs.status[st.target] not in ON_ITS_BAG
+        return bool(detached or obs.time - st.mode_start >= core.settings.co_grip_timeout_s)
 
     def RefreshMeeting(self, core, st, obs, prediction):
         if st.intent.target_id == st.target and prediction is not None:

@@ -60,13 +60,24 @@ class Plan:
 
 
 class MushroomStatus(enum.IntEnum):
-    """Where a mushroom is (the `mushroom_status` values the planner reads)."""
+    """Where a mushroom is (the `mushroom_status` values the planner reads).
+
+    ON_BAG: on its bag, free; GRIPPED_BY_OPERATOR: on its bag, the operator's hand on its cap
+    (from the operator's grip until it comes off); TAKEN_BY_OPERATOR: off its bag, the
+    operator's (carried, or in the operator's crate); HELD_BY_ROBOT: off its bag, in the jaws;
+    IN_CRATE: in the robot's crate; LOST: dropped elsewhere.
+    """
 
     ON_BAG = 0
     TAKEN_BY_OPERATOR = 1
     HELD_BY_ROBOT = 2
     IN_CRATE = 3
     LOST = 4
+    GRIPPED_BY_OPERATOR = 5
+
+
+# Still on their bags (in the scene and the grasp detector's view), gripped or not.
+ON_ITS_BAG = (MushroomStatus.ON_BAG, MushroomStatus.GRIPPED_BY_OPERATOR)
 
 
 class Mode(enum.Enum):
@@ -196,6 +207,9 @@ class PlannerState:
     # mushrooms leave it (free space only grows), so they are tried again once a neighbour has
     # left (strategies.Rescan).
     unplannable: frozenset = frozenset()
+    # Co-picking: mushrooms no meeting could be planned for with the operator as predicted
+    # then, and until when they are left alone (the operator moves on) [id -> s].
+    retry_at: dict = field(default_factory=dict)
     last_progress: float = 0.0  # time the reference progress last advanced [s]
     last_prediction: Optional[PredictedMotion] = None  # the newest valid prediction
     last_skeleton: Optional[SkeletonFrame] = None  # the operator's last observed frame

@@ -59,6 +59,7 @@ class OperatorStatus:
         hesitating: the mushroom the operator waits for (the robot in the way), or None.
         hesitation_s: total time spent hesitating so far [s].
         switches: targets switched away from because the robot was in the way.
+        partner_wait_s: total time spent waiting, cap gripped, for the robot's jaws (co-picking) [s].
     """
 
     time: float = 0.0
@@ -70,6 +71,7 @@ class OperatorStatus:
     hesitating: Optional[int] = None
     hesitation_s: float = 0.0
     switches: int = 0
+    partner_wait_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,9 @@ class OperatorSource(LeafSystem):
         robot_points: abstract np.ndarray [K, 3], points on the robot (gripper, arm) in world
             [m]; unconnected means no robot in view (the operator reacts to it only with
             `hesitation_distance` > 0).
+        robot_task: abstract np.ndarray[int] [2], the mushroom the robot goes for and the one
+            its jaws hold (-1: none); unconnected means none (the operator waits for the robot
+            only with `partner_wait_s` > 0).
     Output ports:
         skeleton: abstract `SkeletonFrame`, the true pose at the context time (exact at each
             update, linearly interpolated within a period: sub-millimetre at 60 Hz), or with
@@ -131,6 +136,7 @@ class OperatorSource(LeafSystem):
             "mushroom_available", AbstractValue.Make(np.ones(self._n, dtype=bool))
         )
         self._robot = self.DeclareAbstractInputPort("robot_points", AbstractValue.Make(np.zeros((0, 3))))
+        self._task = self.DeclareAbstractInputPort("robot_task", AbstractValue.Make(np.full(2, -1, dtype=int)))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Update)
         self.DeclarePeriodicUnrestrictedUpdateEvent(update_period, 0.0, self._Update)
         state_ticket = {self.abstract_state_ticket(self._state_index)}
@@ -170,7 +176,11 @@ class OperatorSource(LeafSystem):
         op = copy.deepcopy(self.operator(context))
         t = context.get_time()
         robot = self._robot.Eval(context) if self._robot.HasValue(context) else None
-        op.update(t, self._Available(context), robot)
+        partner = None
+        if self._task.HasValue(context):
+            going_for, holds = (int(x) for x in np.asarray(self._task.Eval(context)).reshape(2))
+            partner = (None if going_for < 0 else going_for, None if holds < 0 else holds)
+        op.update(t, self._Available(context), robot, partner)
         times = np.array([t, t + self._period])
         state.get_mutable_abstract_state(self._state_index).set_value(op)
         state.get_mutable_abstract_state(self._knots_index).set_value(_PoseKnots(times, op.poses(times)))
@@ -192,7 +202,7 @@ class OperatorSource(LeafSystem):
         op = self.operator(context)
         output.set_value(OperatorStatus(op.time, op.phase, op.current_target, op.holding,
                                         op.reach_start_time, tuple(op.events), op.hesitating,
-                                        op.hesitation_s, op.switches))  # fmt: skip
+                                        op.hesitation_s, op.switches, op.partner_wait_s))  # fmt: skip
 
     def FuturePoses(self, context, times) -> np.ndarray:
         """[H, 21, 3] true poses at times [H] [s] along the operator's committed plan (oracle)."""

@@ -29,14 +29,17 @@ from hrc_planner.control.operator_contact import AssessOperatorContacts
 from hrc_planner.errors import WriteBytesAtomic
 from hrc_planner.planning.types import MushroomStatus
 from hrc_planner.sim.scenario import Scenario
-from hrc_planner.sim.station import HrcStation, MakeHrcStation
+from hrc_planner.sim.station import HrcStation, MakeHrcStation, OperatorGripPoint
 from hrc_planner.sim.conflicts import MASKING_MODES, ConflictCounter, OperatorHeadingFor, RetreatCounter
 from hrc_planner.sim.delays import ResponseTimeline
 
-ON_BAG, TAKEN_BY_OPERATOR, HELD_BY_ROBOT, IN_CRATE, LOST = (
+ON_BAG, TAKEN_BY_OPERATOR, HELD_BY_ROBOT, IN_CRATE, LOST, GRIPPED_BY_OPERATOR = (
     MushroomStatus.ON_BAG, MushroomStatus.TAKEN_BY_OPERATOR, MushroomStatus.HELD_BY_ROBOT,
-    MushroomStatus.IN_CRATE, MushroomStatus.LOST,
+    MushroomStatus.IN_CRATE, MushroomStatus.LOST, MushroomStatus.GRIPPED_BY_OPERATOR,
 )  # fmt: skip
+# Each finger pressing a stipe with at least this force holds it (the grip policy's forces are
+# 10-20 N) [N].
+JAWS_HOLD_FORCE_N = 1.0
 
 
 @dataclass
@@ -90,6 +93,10 @@ class RunMetrics:
     robot_retreats: int = 0  # targets the planner gave up before holding them (-> RETREAT)
     operator_hesitation_s: float = 0.0  # time the operator stood waiting for the robot [s]
     operator_switches: int = 0  # targets the operator switched away from (the robot in the way)
+    # Co-picking (docs/metrics.md): mushrooms the operator twisted off while the robot's jaws
+    # held the stipe, and the operator's time waiting, cap gripped, for the jaws.
+    co_picks: int = 0
+    operator_partner_wait_s: float = 0.0
     robot_idle_s: float = 0.0  # time the robot waited (IDLE or HOLD) [s]
     safety_stops: int = 0  # protective stops: episodes of evasion or separation-monitor stops
     # Collision-free, gentle handling (docs/metrics.md).
@@ -182,6 +189,8 @@ class WorldManager:
         self.op_crate = station.scenario.operator.crate
         self.d_stop = station.scenario.planner.d_stop
         self.margin_violations = 0
+        self.co_picks = 0
+        self.jaws_hold: Optional[int] = None  # the mushroom both fingers press, at the last step
 
     # ------------------------------------------------------------------
     def _Release(self, i: int) -> None:
@@ -203,6 +212,20 @@ class WorldManager:
             )
         elif i in self._filters:
             manager.RemoveDeclaration(self._filters.pop(i))
+
+    def _JawsHold(self, results, i: Optional[int]) -> bool:
+        """Whether both fingers press mushroom i with at least JAWS_HOLD_FORCE_N."""
+        if i is None:
+            return False
+        st = self.st
+        inspector = st.scene_graph.model_inspector()
+        spec = st.workcell.mushrooms[i]
+        p = spec.p_WM + spec.embed * spec.stipe_axis_W
+        return all(
+            np.linalg.norm(CalcGripperWrenchOnMushroom(results, st.plant, inspector, self.bodies[i].index(), [f], p)[0])
+            >= JAWS_HOLD_FORCE_N
+            for f in self.finger_bodies
+        )
 
     def _SetBodyPose(self, i: int, X_WB: RigidTransform) -> None:
         plant = self.st.plant
@@ -245,6 +268,8 @@ class WorldManager:
         if self._task_mode == "DESCEND" and last_task_mode != "DESCEND" and plan.target_id is not None:
             self.response.Arrival(t, plan.target_id)  # at a pre-configured grasp
         self.retreat_counter.Step(plan.mode, plan.target_id)
+        # (In any mode: a protective stop, HOLD, keeps the jaws where they are.)
+        self.jaws_hold = plan.target_id if self._JawsHold(results, plan.target_id) else None
         # Robot-held mushrooms: released in the crate, or dropped.
         for i in np.flatnonzero(self.status == HELD_BY_ROBOT):
             if (plan.mode in ("RELEASE", "IDLE") or plan.target_id != i) and i not in self.released_at:
@@ -278,8 +303,10 @@ class WorldManager:
                 if e.kind == "detach":
                     self.response.Detach(e.time, i)
                 if e.kind == "grip" and self.status[i] == ON_BAG:
+                    self.status[i] = GRIPPED_BY_OPERATOR  # the hand on its cap, still on its bag
+                elif e.kind == "detach" and self.status[i] == GRIPPED_BY_OPERATOR:
+                    self.co_picks += self.jaws_hold == i  # twisted off with the stipe in the jaws
                     self.status[i] = TAKEN_BY_OPERATOR
-                elif e.kind == "detach" and self.status[i] == TAKEN_BY_OPERATOR:
                     self._Release(i)
                     self.operator_holding = i
                     self._SetCollisions(i, False)  # carried kinematically: it must not push
@@ -295,7 +322,7 @@ class WorldManager:
                 frame = st.operator_source.GetOutputPort("skeleton").Eval(source_ctx)
                 hands = [frame.joint("r_hand"), frame.joint("l_hand")]
                 spec = st.workcell.mushrooms[self.operator_holding]
-                grip = spec.p_WStipe(0.3)
+                grip = OperatorGripPoint(spec, st.scenario.operator.grip)
                 X = plant.EvalBodyPoseInWorld(self.plant_context, self.bodies[self.operator_holding])
                 hand = min(hands, key=lambda h: np.linalg.norm(h - X.translation()))
                 self._SetBodyPose(
@@ -325,7 +352,7 @@ class WorldManager:
         reserved = np.zeros(self.n, dtype=bool)
         if plan.target_id is not None:
             reserved[plan.target_id] = True
-        st.shelf_state.SetStatus(self.shelf_context, self.status, reserved)
+        st.shelf_state.SetStatus(self.shelf_context, self.status, reserved, plan.target_id, self.jaws_hold)
         # The fingers may hold the target and what the robot holds; on others they collide.
         st.damage_monitor.SetGripTargets(self.damage_context, reserved | (self.status == HELD_BY_ROBOT))
         if plan.mode == "HOLD":
@@ -508,6 +535,8 @@ def Simulate(
         conflicts=world.conflict_counter.conflicts,
         robot_retreats=world.retreat_counter.retreats,
         operator_hesitation_s=float(op_status.hesitation_s) if op_status is not None else 0.0,
+        co_picks=world.co_picks,
+        operator_partner_wait_s=float(op_status.partner_wait_s) if op_status is not None else 0.0,
         operator_switches=int(op_status.switches) if op_status is not None else 0,
         robot_idle_s=float(world.robot_idle_s),
         safety_stops=world.safety_stops,

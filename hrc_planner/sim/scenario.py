@@ -96,6 +96,9 @@ class OperatorConfig:
     # The operator leaves mushrooms whose cap lies beyond this x to the robot; the zone between
     # the robot's reach (x > ~0.4) and this bound is shared [m].
     zone_x_max: float = 0.55
+    # ... and leaves out those whose cap lies below this x (co-picking keeps the operator to
+    # mushrooms the robot reaches too); None: no lower bound [m].
+    zone_x_min: Optional[float] = None
     # The operator is told the robot's target and leaves it alone (true); false: it is told
     # nothing and may go for the mushroom the robot is going for (the shared shelf).
     sees_robot_target: bool = True
@@ -111,6 +114,15 @@ class OperatorConfig:
     reaction_time_sigma: float = 0.25
     switch_probability: float = 0.5
     hesitation_max_s: float = 2.0  # [s]
+    # Co-picking: with the cap of its target gripped while the robot goes for the same
+    # mushroom, the operator waits at most this long for the robot's jaws on the stipe before it
+    # twists the cap off (hrc_planner.skeleton.picking.PickingOperator, "Co-picking"); 0: it
+    # never waits for the robot [s].
+    partner_wait_s: float = 0.0
+    # Where the operator's hand takes a mushroom: "stipe" (a third of the way out from the bag)
+    # or "cap" (the palm against the cap's outer face, fingers over its rim, as when the robot
+    # holds the stipe: co-picking).
+    grip: str = "stipe"
     crate: CrateConfig = dc.field(
         default_factory=lambda: CrateConfig(xyz=[-0.55, -0.45, 0.55])
     )
@@ -156,6 +168,8 @@ class OperatorConfig:
         _check(0 <= self.reaction_time_sigma <= 1.0, f"{key}.reaction_time_sigma", "in [0, 1] (log-sd)")
         _check(0 <= self.switch_probability <= 1, f"{key}.switch_probability", "in [0, 1]")
         _check(self.hesitation_max_s > 0, f"{key}.hesitation_max_s", "must be > 0 s")
+        _check(0 <= self.partner_wait_s <= 10.0, f"{key}.partner_wait_s", "in [0, 10] s (0: no wait)")
+        _check(self.grip in ("stipe", "cap"), f"{key}.grip", "must be 'stipe' or 'cap'")
         _check(self.arm_motion in ARM_MOTIONS, f"{key}.arm_motion", f"must be one of {ARM_MOTIONS}")
         if self.arm_motion == "cmu":
             root = self.ResolvedMocapRoot()
@@ -220,7 +234,7 @@ class GraspSourceConfig:
         _check(self.rate_hz > 0, f"{key}.rate_hz", "must be > 0")
         _check(self.kind != "grconvnet" or bool(self.weights), f"{key}.weights", "required")
         _check(0 <= self.opening_margin <= 0.04, f"{key}.opening_margin", "in [0, 0.04] m")
-        _check(0.5 <= self.grip_fraction <= 0.85, f"{key}.grip_fraction", "in [0.5, 0.85]")
+        _check(0.3 <= self.grip_fraction <= 0.85, f"{key}.grip_fraction", "in [0.3, 0.85]")
         _check(self.top_k >= 1, f"{key}.top_k", "must be >= 1")
         _check(0 <= self.min_quality <= 1, f"{key}.min_quality", "in [0, 1]")
         _check(len(self.grip_band) == 2 and 0 <= self.grip_band[0] < self.grip_band[1] <= 1,

@@ -57,12 +57,28 @@ from hrc_planner.skeleton.picking import OPERATOR_PRESETS, PickingOperator
 MIN_CARRY_ACCELERATION = 1.0
 
 
+# The palm's centre lies this far out from the cap's face when the hand takes the cap (a hand's
+# half thickness and the cupped fingers, about 2 cm) [m].
+CAP_GRIP_OFFSET_M = 0.02
+
+
+def OperatorGripPoint(spec, grip: str) -> np.ndarray:
+    """Where the operator's hand (its palm centre) takes mushroom `spec` [3] [m]: against the
+    cap's outer face ("cap": `CAP_GRIP_OFFSET_M` out from it along the stipe) or a third of the
+    way out along the visible stipe ("stipe"; `operator.grip`)."""
+    if grip == "cap":
+        return spec.p_WCap + (0.5 * spec.cap_thickness + CAP_GRIP_OFFSET_M) * spec.stipe_axis_W
+    return spec.p_WStipe(0.3)
+
+
 class ShelfState(LeafSystem):
     """Which mushrooms are where: abstract state the run loop updates between steps.
 
-    Output ports: `mushroom_status` (np.ndarray[int] [N], `MushroomStatus` values) and
+    Output ports: `mushroom_status` (np.ndarray[int] [N], `MushroomStatus` values),
     `mushroom_available` (np.ndarray[bool] [N], what the operator may still reach for: on its
-    bag, inside the operator's zone and, when the operator sees the robot's target, not that).
+    bag, inside the operator's zone and, when the operator sees the robot's target, not that)
+    and `robot_task` (np.ndarray[int] [2]: the mushroom the robot goes for and the one its jaws
+    hold, -1 for none).
 
     Args:
         n: number of mushrooms.
@@ -78,7 +94,9 @@ class ShelfState(LeafSystem):
         self.sees_reserved = bool(sees_reserved)
         self._status = self.DeclareAbstractState(AbstractValue.Make(np.zeros(n, dtype=int)))
         self._reserved = self.DeclareAbstractState(AbstractValue.Make(np.zeros(n, dtype=bool)))
+        self._task = self.DeclareAbstractState(AbstractValue.Make(np.full(2, -1, dtype=int)))
         self.DeclareStateOutputPort("mushroom_status", self._status)
+        self.DeclareStateOutputPort("robot_task", self._task)
         self.DeclareAbstractOutputPort(
             "mushroom_available", lambda: AbstractValue.Make(np.ones(n, dtype=bool)), self._CalcAvailable
         )
@@ -92,9 +110,14 @@ class ShelfState(LeafSystem):
     def status(self, context) -> np.ndarray:
         return context.get_abstract_state(self._status).get_value()
 
-    def SetStatus(self, context, status: np.ndarray, reserved: np.ndarray) -> None:
+    def SetStatus(self, context, status: np.ndarray, reserved: np.ndarray, going_for: Optional[int] = None,
+                  holds: Optional[int] = None) -> None:  # fmt: skip
+        """Sets the mushrooms' status, the robot's target (`reserved`, [N] bool) and the robot's
+        task: the mushroom it goes for and the one its jaws hold (None: none)."""
         context.get_mutable_abstract_state(self._status).set_value(np.asarray(status, dtype=int).copy())
         context.get_mutable_abstract_state(self._reserved).set_value(np.asarray(reserved, dtype=bool).copy())
+        task = np.array([-1 if going_for is None else going_for, -1 if holds is None else holds], dtype=int)
+        context.get_mutable_abstract_state(self._task).set_value(task)
 
 
 @dataclass
@@ -187,7 +210,7 @@ def _OperatorConfig(scenario: Scenario):
     changes.update(
         hesitation_distance=op.hesitation_distance, reaction_time_s=op.reaction_time_s,
         reaction_time_sigma=op.reaction_time_sigma, switch_probability=op.switch_probability,
-        hesitation_max_s=op.hesitation_max_s,
+        hesitation_max_s=op.hesitation_max_s, partner_wait_s=op.partner_wait_s,
     )  # fmt: skip
     if op.arm_motion == "cmu":
         from hrc_planner.skeleton.mocap_reach import LoadCmuReachLibrary
@@ -251,7 +274,8 @@ def MakeHrcStation(
     op_cfg = _OperatorConfig(scenario)
     body_model = CapsuleBodyModel(op_cfg.anthropometry)
     n_mush = len(specs)
-    zone = np.array([spec.p_WCap[0] <= scenario.operator.zone_x_max for spec in specs])
+    x_min = -np.inf if scenario.operator.zone_x_min is None else scenario.operator.zone_x_min
+    zone = np.array([x_min <= spec.p_WCap[0] <= scenario.operator.zone_x_max for spec in specs])
     shelf_state = builder.AddSystem(ShelfState(n_mush, zone, scenario.operator.sees_robot_target))
     shelf_state.set_name("shelf_state")
     if scenario.operator.enabled:
@@ -263,7 +287,7 @@ def MakeHrcStation(
             SkeletonObserverConfig,
         )
 
-        grip_points = np.array([s.p_WStipe(0.3) for s in specs])
+        grip_points = np.array([OperatorGripPoint(s, scenario.operator.grip) for s in specs])
         outward = np.array([s.stipe_axis_W for s in specs])
         # Keep a short history: the operator's state is copied at every update.
         operator = PickingOperator(op_cfg, grip_points, outward, seed=scenario.operator.seed, history_s=2.0)
@@ -277,6 +301,8 @@ def MakeHrcStation(
             robot_points.set_name("robot_points")
             builder.Connect(plant.get_body_poses_output_port(), robot_points.GetInputPort("body_poses"))
             builder.Connect(robot_points.GetOutputPort("positions"), source.GetInputPort("robot_points"))
+        if op_cfg.partner_wait_s > 0:  # co-picking: the operator sees what the robot goes for and holds
+            builder.Connect(shelf_state.GetOutputPort("robot_task"), source.GetInputPort("robot_task"))
         # Sample the skeleton at the operator's update rate (as a motion tracker would), so the
         # plant's per-step geometry queries do not re-evaluate the operator's motion.
         skeleton_hold = builder.AddSystem(

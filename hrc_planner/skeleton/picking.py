@@ -35,8 +35,10 @@ from hrc_planner.skeleton.picking_body import (  # noqa: F401  (the channel layo
 
 PHASES: tuple[str, ...] = ("idle", "walk", "reach", "grip", "twist", "carry", "place", "return", "hesitate")
 # "hesitate", "resume" and "switch": the operator's reactions to the robot in the way of its
-# reach (`PickingOperator`, "Near the robot").
-EVENT_KINDS: tuple[str, ...] = ("reach_start", "grip", "detach", "place", "hesitate", "resume", "switch")
+# reach (`PickingOperator`, "Near the robot"); "partner_wait" and "partner_go": its wait, with
+# the cap gripped, for the robot's jaws on the stipe ("Co-picking").
+EVENT_KINDS: tuple[str, ...] = ("reach_start", "grip", "detach", "place", "hesitate", "resume", "switch",
+                                "partner_wait", "partner_go")  # fmt: skip
 # Bounds of a drawn reaction time [s]: no faster than a simple reaction, no slower than a
 # distracted one.
 REACTION_TIME_BOUNDS_S = (0.1, 1.5)
@@ -155,6 +157,9 @@ class OperatorConfig:
         switch_probability: chance that a reaction is a switch to another mushroom (else the
             operator hesitates: stops and waits).
         hesitation_max_s: the longest wait; still blocked then, the operator switches [s].
+        partner_wait_s: co-picking (`PickingOperator`, "Co-picking"): with its target's cap
+            gripped, the operator waits this long at most for the robot's jaws on the stipe
+            before it twists and pulls; 0: it never waits for the robot [s].
         seed: seed of all randomness.
     """
 
@@ -198,6 +203,7 @@ class OperatorConfig:
     reaction_time_sigma: float = 0.25
     switch_probability: float = 0.5
     hesitation_max_s: float = 2.0
+    partner_wait_s: float = 0.0
     seed: int = 0
     # Reach profiles from real motion capture (hrc_planner.skeleton.mocap_reach.ReachLibrary):
     # when given, each reach to the pre-grip point follows one of them (drawn per cycle).
@@ -220,7 +226,7 @@ class OperatorConfig:
                 raise ValueError(f"OperatorConfig.{name} must be positive, got {v}")
         nonneg = ("timing_jitter", "path_jitter", "position_jitter", "grip_dwell_s", "twist_angle",
                   "pull_distance", "place_dwell_s", "step_tolerance", "drop_height", "elbow_swivel",
-                  "lean_extra", "twist_gain", "max_twist", "choice_temperature")  # fmt: skip
+                  "lean_extra", "twist_gain", "max_twist", "choice_temperature", "partner_wait_s")  # fmt: skip
         for name in nonneg:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -584,6 +590,59 @@ class _NearRobot:
         ]  # fmt: skip
 
 
+class _Partner:
+    """Co-picking (`PickingOperator`, "Co-picking"): the wait, with the cap gripped, for the
+    robot's jaws on the stipe. A part of `PickingOperator`, on its plan and state."""
+
+    def _PartnerStep(self, t: float, partner) -> list[OperatorEvent]:
+        """Starts, ends or goes on with the wait at time t; `partner` is (the mushroom the robot
+        is going for, the mushroom its jaws hold), either None. Returns the events."""
+        cfg = self.config
+        if cfg.partner_wait_s <= 0 or partner is None:
+            return []
+        coming, holds = partner
+        if self._wait is None:
+            i = self._target
+            if (i is None or not self._gripped or self._holding != i or self.phase_at(t) != "grip" or coming != i
+                    or holds == i):  # fmt: skip
+                return []
+            # Hold the grip (the plan cut at t, the pull-off left out) until the robot holds it.
+            self._Interrupt(t)
+            x, v, a, arm_right, rest = self._state(t)
+            b = _Builder(t, x, v, a, arm_right, rest, self._step_length)
+            b.add("grip", cfg.partner_wait_s + cfg.idle_s, i)
+            self._Recommit(b, i)
+            self._wait = (i, t, None)
+            e = OperatorEvent(t, "partner_wait", i)
+            self.events.append(e)
+            return [e]
+        i, since, go = self._wait
+        if go is None:
+            if holds == i:  # noticed after a reaction time
+                go = t + self._ReactionTime()
+            elif coming != i or t - since >= cfg.partner_wait_s:  # the robot gave up, or too long
+                go = t
+            self._wait = (i, since, go)
+        if go is None or t < go:
+            return []
+        self._partner_wait_done_s += t - since
+        self._wait = None
+        self._Interrupt(t)
+        x, v, a, arm_right, rest = self._state(t)
+        b = _Builder(t, x, v, a, arm_right, rest, self._step_length)
+        self._rng = np.random.default_rng((self._seed, self._n_plans, 3))
+        self._plan_pull_off(b, i)
+        self._Recommit(b, i)
+        e = OperatorEvent(t, "partner_go", i)
+        self.events.append(e)
+        return [e]
+
+    def _Recommit(self, b: _Builder, i: int) -> None:
+        """Commits a re-plan of the current cycle after its grip (still gripped)."""
+        self._commit(b, i, self.body.reach_start_time)
+        self._gripped = True
+
+
 class _CyclePlanner:
     """The next pick cycle of the operator (`PickingOperator`, "Choice" and the motion):
     the choice, where to stand, the walk, reach, grip, pull-off, carry and drop, as plan
@@ -735,6 +794,15 @@ class _CyclePlanner:
         b.add("reach", T2, i, end={"hand": g})
         b.event("grip", i)
         b.add("grip", max(self._jit(cfg.grip_dwell_s), 1e-3), i)
+        self._grip_at = (g, hd, ap, stand, yaw)
+        self._plan_pull_off(b, i)
+        self._commit(b, i, reach_start)
+
+    def _plan_pull_off(self, b: _Builder, i: int) -> None:
+        """From the grip on mushroom i on: twist, pull, carry to the crate, place and return."""
+        cfg = self.config
+        g, hd, ap, stand, yaw = self._grip_at
+        arm_right = b.arm_right
         # twist about the stipe, then pull back along it
         ang = cfg.twist_angle * (1 if self._rng.random() < 0.5 else -1)
         c, s = np.cos(ang), np.sin(ang)
@@ -759,7 +827,6 @@ class _CyclePlanner:
         T = max(self._move_time(np.zeros(2), crate_yaw, back_yaw - crate_yaw), self._fitts(np.linalg.norm(hB - drop_B)))
         b.add("return", self._jit(T), None, end={"yaw": back_yaw, "trunk": np.zeros(3), "hand": hB, "hdir": dB})
         b.add("return", 1e-3, None, rest=True)
-        self._commit(b, i, reach_start)
 
     def _stand_for_xy(self, i, arm_right, stand):
         g, hd, _, _ = self._grip_geometry(i, stand, self.config.facing_yaw, arm_right)
@@ -794,7 +861,7 @@ class _CyclePlanner:
         self.body.reach_start_time = reach_start
 
 
-class PickingOperator(_NearRobot, _CyclePlanner):
+class PickingOperator(_NearRobot, _Partner, _CyclePlanner):
     """A picking operator advanced by the simulator (or offline) through `update`.
 
     Choice: at the end of each cycle the operator picks, among the available mushrooms it can
@@ -828,6 +895,16 @@ class PickingOperator(_NearRobot, _CyclePlanner):
     Each reaction draws from its own seeded stream (seed, reaction number), so a run is
     reproducible. Events "hesitate" (at the stop), "resume" and "switch" mark the reactions;
     `hesitation_s` totals the time spent stopped, `switches` counts the switches.
+
+    Co-picking (with `partner_wait_s` > 0 and the robot's task given to `update` as
+    `partner`): the robot holds the stipe while the operator twists the cap off. Having
+    gripped the cap of its target while the robot is going for the same mushroom, the
+    operator holds still (event "partner_wait") until the robot's jaws hold the stipe, and
+    twists and pulls one reaction time after it sees them close (event "partner_go"); it goes
+    on alone when the robot gives the mushroom up or after `partner_wait_s`. `partner_wait_s`
+    totals the time it waited. (As in a hand-over between people, where the giver lets go
+    only once the receiver's grip takes the load: Chan, Parker, Van der Loos and Croft,
+    "Grip forces and load forces in handovers", HRI 2012.)
 
     Args:
         config: the operator.
@@ -892,6 +969,11 @@ class PickingOperator(_NearRobot, _CyclePlanner):
         self._n_reactions = 0
         self._hesitation_done_s = 0.0
         self.switches = 0
+        # Co-picking: the grip geometry of the cycle (grip point, hand direction, stipe axis,
+        # stand, heading), a wait under way (target, start, when it goes on) and the total.
+        self._grip_at: Optional[tuple] = None
+        self._wait: Optional[tuple[int, float, Optional[float]]] = None
+        self._partner_wait_done_s = 0.0
 
     # ----- public state -----
     @property
@@ -940,6 +1022,12 @@ class PickingOperator(_NearRobot, _CyclePlanner):
         ongoing = 0.0 if self._hesitation is None else self._t - self._hesitation[1]
         return self._hesitation_done_s + max(ongoing, 0.0)
 
+    @property
+    def partner_wait_s(self) -> float:
+        """Total time spent waiting for the robot's jaws (co-picking) up to the last update [s]."""
+        ongoing = 0.0 if self._wait is None else self._t - self._wait[1]
+        return self._partner_wait_done_s + max(ongoing, 0.0)
+
     def phase_at(self, t: float) -> str:
         return self._segments[self._tl.index(t)].phase
 
@@ -968,7 +1056,7 @@ class PickingOperator(_NearRobot, _CyclePlanner):
         return self.body.compose(x, idx, times, self._tl.arrays)
 
     # ----- the simulator tick -----
-    def update(self, t: float, available, robot=None) -> list[OperatorEvent]:
+    def update(self, t: float, available, robot=None, partner=None) -> list[OperatorEvent]:
         """Advance the state machine to time t [s].
 
         Args:
@@ -977,6 +1065,8 @@ class PickingOperator(_NearRobot, _CyclePlanner):
             robot: [K, 3] points on the robot (its gripper and arm) in world [m], or [3] (the
                 gripper), or None (no robot in view); used only with `hesitation_distance` > 0
                 (class docstring, "Near the robot"); non-finite rows are ignored.
+            partner: (the mushroom the robot is going for, the mushroom its jaws hold), each
+                an id or None; used only with `partner_wait_s` > 0 ("Co-picking").
         Returns:
             The events whose time lies in (last update, t], in time order.
         """
@@ -1016,6 +1106,7 @@ class PickingOperator(_NearRobot, _CyclePlanner):
             self._target, self._gripped, self.body.reach_start_time = None, False, None
             self._EndHesitation(t_end)
             self._plan_cycle(t_end, available)
+        out += self._PartnerStep(t, partner)
         self._t = t
         self._prune()
         return out

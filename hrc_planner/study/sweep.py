@@ -47,6 +47,9 @@ SUMMARY_METRICS: dict[str, str] = {
     "conflicts": "conflicts",
     "robot_retreats": "robot_retreats",
     "operator_hesitation_s": "operator_hesitation_s",
+    # Co-picking (0 in runs of the other modes).
+    "co_picks": "co_picks",
+    "operator_partner_wait_s": "operator_partner_wait_s",
 }
 # Metrics that depend on the machine's speed, not on the run's outcome.
 TIMING_METRICS = ("replan_ms_p50", "replan_ms_p99", "replan_ms_total", "task_ms_total", "real_time_factor", "wall_s")
