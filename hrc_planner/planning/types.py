@@ -63,9 +63,9 @@ class MushroomStatus(enum.IntEnum):
     """Where a mushroom is (the `mushroom_status` values the planner reads).
 
     ON_BAG: on its bag, free; GRIPPED_BY_OPERATOR: on its bag, the operator's hand on its cap
-    (from the operator's grip until it comes off); TAKEN_BY_OPERATOR: off its bag, the
-    operator's (carried, or in the operator's crate); HELD_BY_ROBOT: off its bag, in the jaws;
-    IN_CRATE: in the robot's crate; LOST: dropped elsewhere.
+    (from the operator's grip until it comes off); TAKEN_BY_OPERATOR: off its bag, in the
+    operator's hand; IN_OPERATOR_CRATE: placed by the operator in its crate; HELD_BY_ROBOT: off
+    its bag, in the jaws; IN_CRATE: in the robot's crate; LOST: dropped elsewhere.
     """
 
     ON_BAG = 0
@@ -74,6 +74,7 @@ class MushroomStatus(enum.IntEnum):
     IN_CRATE = 3
     LOST = 4
     GRIPPED_BY_OPERATOR = 5
+    IN_OPERATOR_CRATE = 6
 
 
 # Still on their bags (in the scene and the grasp detector's view), gripped or not.

@@ -33,9 +33,10 @@ from hrc_planner.sim.station import HrcStation, MakeHrcStation, OperatorGripPoin
 from hrc_planner.sim.conflicts import MASKING_MODES, ConflictCounter, OperatorHeadingFor, RetreatCounter
 from hrc_planner.sim.delays import ResponseTimeline
 
-ON_BAG, TAKEN_BY_OPERATOR, HELD_BY_ROBOT, IN_CRATE, LOST, GRIPPED_BY_OPERATOR = (
+ON_BAG, TAKEN_BY_OPERATOR, HELD_BY_ROBOT, IN_CRATE, LOST, GRIPPED_BY_OPERATOR, IN_OPERATOR_CRATE = (
     MushroomStatus.ON_BAG, MushroomStatus.TAKEN_BY_OPERATOR, MushroomStatus.HELD_BY_ROBOT,
     MushroomStatus.IN_CRATE, MushroomStatus.LOST, MushroomStatus.GRIPPED_BY_OPERATOR,
+    MushroomStatus.IN_OPERATOR_CRATE,
 )  # fmt: skip
 # Each finger pressing a stipe with at least this force holds it (the grip policy's forces are
 # 10-20 N) [N].
@@ -312,6 +313,7 @@ class WorldManager:
                     self._SetCollisions(i, False)  # carried kinematically: it must not push
                 elif e.kind == "place" and self.operator_holding == i:
                     self.operator_holding = None
+                    self.status[i] = IN_OPERATOR_CRATE  # out of the hand: nothing to hand over
                     self._SetCollisions(i, True)
                     self.picked_operator += 1
                     if i in self._operator_reach:
