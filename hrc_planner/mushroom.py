@@ -163,6 +163,20 @@ class MushroomSpec:
         R, p = self.CalcGraspPose(grip_fraction, approach_angle, pitch)
         return RigidTransform(RotationMatrix(R), p)
 
+    def TopHeight(self, R_WM: np.ndarray, p_WM: np.ndarray) -> float:
+        """The highest point in world z [m] of this mushroom posed at (R_WM [3, 3], p_WM [3]):
+        the top of its cap ellipsoid or of either end of its whole stipe (the part that was in
+        the bag included), whichever is higher."""
+        R_WM, p_WM = np.asarray(R_WM, dtype=float), np.asarray(p_WM, dtype=float)
+        R, c, r = 0.5 * self.cap_diameter, 0.5 * self.cap_thickness, 0.5 * self.stipe_diameter
+        e = R_WM[2]  # the world z axis in M: the z components of M's axes
+        cap_z = p_WM[2] + self.z_cap * e[2]
+        cap_top = cap_z + math.sqrt(R * R * (e[0] ** 2 + e[1] ** 2) + c * c * e[2] ** 2)
+        # A cylinder's ends reach r sqrt(1 - axis_z^2) above its axis end points.
+        rim = r * math.sqrt(max(0.0, 1.0 - e[2] ** 2))
+        stipe_top = max(p_WM[2], p_WM[2] + self.z_gills * e[2]) + rim
+        return float(max(cap_top, stipe_top))
+
     def CapRimPoints(self, n: int = 16) -> np.ndarray:
         """Points on the cap ellipsoid's surface (rim circle, top and underside) [n + 2, 3]."""
         R, c = 0.5 * self.cap_diameter, 0.5 * self.cap_thickness

@@ -251,3 +251,24 @@ def test_shiitake_model_file_parses_offline():
         + CalcSpatialInertia(Cylinder(spec.stipe_diameter / 2, spec.z_cap), 700.0).get_mass()
     )
     assert body.default_mass() == pytest.approx(expected, rel=1e-4)
+
+
+def test_a_mushrooms_top_height_by_hand():
+    """The highest point of a mushroom (cap 6 cm x 2 cm, stipe 1.2 cm x 4 cm, 1 cm in the bag)
+    standing, lying on its side, upside down and tilted 30 degrees."""
+    from hrc_planner.mushroom import MushroomSpec
+
+    spec = MushroomSpec(id=0, bag=0, R_WM=np.eye(3), p_WM=np.zeros(3), cap_diameter=0.06, cap_thickness=0.02,
+                        stipe_diameter=0.012, stipe_length=0.04, embed=0.01)  # fmt: skip
+    # The cap's centre: its surface meets the stipe at the gills (z 0.05).
+    z_cap = 0.05 + 0.01 * math.sqrt(1.0 - (0.006 / 0.03) ** 2)
+    p = np.array([0.2, 0.1, 0.5])
+    assert spec.TopHeight(np.eye(3), p) == pytest.approx(0.5 + z_cap + 0.01)  # stipe up: the cap's crown
+    side = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # M's z along world x
+    assert spec.TopHeight(side, p) == pytest.approx(0.5 + 0.03)  # the cap's rim, 3 cm above its axis
+    down = np.diag([1.0, -1.0, -1.0])  # cap underneath: the stipe's end in the bag is the top
+    assert spec.TopHeight(down, p) == pytest.approx(0.5)
+    a = math.radians(30.0)  # M's z tilted 30 degrees from the vertical
+    tilt = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(a), math.sin(a)], [0.0, -math.sin(a), math.cos(a)]])
+    crown = math.sqrt(0.03**2 * math.sin(a) ** 2 + 0.01**2 * math.cos(a) ** 2)
+    assert spec.TopHeight(tilt, p) == pytest.approx(0.5 + z_cap * math.cos(a) + crown)

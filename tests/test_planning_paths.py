@@ -330,16 +330,20 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
     q_above = core.q_drop
     p_G = model.X_WG(q_above).translation()
     held = np.array([*(p_G + [0.03, 0.0, -0.03]), 0.025])  # its cap beside and below the pads
-    for pile in (None, 0.05):
+    for pile, top in ((None, None), (0.05, None), (0.05, 0.08)):
         caps = [held]
         status = [MushroomStatus.HELD_BY_ROBOT]
+        tops = np.zeros(0)
         floor = lo[2]
-        if pile is not None:  # one already in the crate, its top 5 cm above the floor
+        if pile is not None:  # one already in the crate, its cap's top 5 cm above the floor
             caps.append(np.array([crate.xyz[0], crate.xyz[1], lo[2] + pile - 0.02, 0.02]))
             status.append(MushroomStatus.IN_CRATE)
             floor = lo[2] + pile
+        if top is not None:  # ... and its stipe standing up to 8 cm, as measured
+            tops = np.array([held[2], lo[2] + top])
+            floor = lo[2] + top
         obs = Observation(time=0.0, q=q_above, fingers=np.array([0.006, 0.006]), caps=np.array(caps),
-                          status=np.array(status))  # fmt: skip
+                          status=np.array(status), tops=tops)  # fmt: skip
         st = PlannerState(mode=Mode.CARRY, target=0)
         release = core.ReleasePose(st, obs, q_above)
         assert release is not None
@@ -350,7 +354,7 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
         p_low = model.X_WG(q_low).translation()
         drop = p_G[2] - p_low[2]
         lowest = held[2] - held[3] - drop
-        assert 0.0 <= lowest - floor <= 0.02, (pile, lowest - floor)
+        assert 0.0 <= lowest - floor <= 0.02, (pile, top, lowest - floor)
         # The carried mushroom's footprint (cap disc, pads, the stipe beyond) moved over the
         # crate's inside, clear of its walls.
         cap_low = held[:2] + (p_low[:2] - p_G[:2])

@@ -47,6 +47,7 @@ class OracleGraspSource(LeafSystem):
         self.DeclareAbstractOutputPort(
             "mushroom_caps", lambda: AbstractValue.Make(np.zeros((0, 4))), self._CalcCaps
         )
+        self.DeclareAbstractOutputPort("mushroom_tops", lambda: AbstractValue.Make(np.zeros(0)), self._CalcTops)
 
     def _CalcGrasps(self, context, output):
         poses = self._poses.Eval(context)
@@ -66,3 +67,10 @@ class OracleGraspSource(LeafSystem):
             for b, p, s in zip(self.body_indices, self._p_MCap, self.mushrooms)
         ]).reshape(-1, 4)  # fmt: skip
         output.set_value(caps)
+
+    def _CalcTops(self, context, output):
+        poses = self._poses.Eval(context)
+        output.set_value(np.array([
+            s.TopHeight(poses[b].rotation().matrix(), poses[b].translation())
+            for b, s in zip(self.body_indices, self.mushrooms)
+        ]))  # fmt: skip

@@ -213,8 +213,9 @@ class PlannerCore:
         """(q_over, q_low) [n] each: over the crate at `q_cmd`'s height, and straight below it
         the arm configuration at which the carried mushroom's
         lowest point (its cap centre less its radius, from `obs.caps`) is `release_clearance`
-        above the crate's floor or the highest mushroom already in the crate; None when it is
-        there already, no crate is known, or the way down is not free."""
+        above the crate's floor or the highest mushroom already in the crate (its top from
+        `obs.tops`; cap centre plus radius where not measured, which misses a stipe standing up);
+        None when it is there already, no crate is known, or the way down is not free."""
         if self.crate_box is None or st.target is None or st.target >= len(obs.caps):
             return None
         lo, hi = self.crate_box
@@ -222,7 +223,8 @@ class PlannerCore:
         pile = lo[2]
         for m in np.flatnonzero(np.asarray(obs.status) == MushroomStatus.IN_CRATE):
             if m < len(obs.caps) and np.all(obs.caps[m, :2] >= lo[:2]) and np.all(obs.caps[m, :2] <= hi[:2]):
-                pile = max(pile, float(obs.caps[m, 2] + obs.caps[m, 3]))
+                top = obs.tops[m] if m < len(obs.tops) else obs.caps[m, 2] + obs.caps[m, 3]
+                pile = max(pile, float(top))
         drop = float(cap[2] - cap[3]) - (pile + self.settings.release_clearance)
         X = self.model.X_WG(q_cmd)
         # The fingertips stay clear of the floor and the pile too (they may reach lower than the cap).

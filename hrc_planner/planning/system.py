@@ -87,6 +87,7 @@ class PlannerSystem(LeafSystem):
         self.grasps = self.DeclareAbstractInputPort("grasp_candidates", AbstractValue.Make([]))
         self.caps = self.DeclareAbstractInputPort("mushroom_caps", AbstractValue.Make(np.zeros((0, 4))))
         self.status = self.DeclareAbstractInputPort("mushroom_status", AbstractValue.Make(np.zeros(0, int)))
+        self.tops = self.DeclareAbstractInputPort("mushroom_tops", AbstractValue.Make(np.zeros(0)))
         self._state = self.DeclareAbstractState(AbstractValue.Make(PlannerState()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / settings.rate_hz, 0.0, self._Update)
@@ -116,6 +117,7 @@ class PlannerSystem(LeafSystem):
             prediction=self.predicted.Eval(context) if self.predicted.HasValue(context) else None,
             skeleton=self.skeleton.Eval(context) if self.skeleton.HasValue(context) else None,
             grasps=self.grasps.Eval(context), caps=self.caps.Eval(context), status=self.status.Eval(context),
+            tops=self.tops.Eval(context) if self.tops.HasValue(context) else np.zeros(0),
         )  # fmt: skip
 
     def Tick(self, context) -> None:

@@ -137,6 +137,8 @@ class Observation:
         grasps: grasp candidates (`GraspCandidate`).
         caps: [N, 4] cap centres and radii in world.
         status: [N] `MushroomStatus` values.
+        tops: [N] each mushroom's highest point in world z [m] (as a depth view of the crate
+            sees a pile); empty when not measured (then cap centre plus radius stands in).
     """
 
     time: float
@@ -147,6 +149,7 @@ class Observation:
     grasps: list = field(default_factory=list)
     caps: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     status: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    tops: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass

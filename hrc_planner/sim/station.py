@@ -458,6 +458,7 @@ def MakeHrcStation(
     grasps = grasp_source if detector is None else detector
     builder.Connect(grasps.GetOutputPort("grasp_candidates"), planner.GetInputPort("grasp_candidates"))
     builder.Connect(grasp_source.GetOutputPort("mushroom_caps"), planner.GetInputPort("mushroom_caps"))
+    builder.Connect(grasp_source.GetOutputPort("mushroom_tops"), planner.GetInputPort("mushroom_tops"))
     builder.Connect(shelf_state.GetOutputPort("mushroom_status"), planner.GetInputPort("mushroom_status"))
     builder.Connect(planner.GetOutputPort("desired_state"), plant.get_desired_state_input_port(robot))
 
