@@ -464,6 +464,36 @@ def test_the_arm_waits_over_the_crate_in_the_configuration_nearest_home(crate_mo
         assert not ok or travel(q) < travel(q_near) - 0.2
 
 
+def test_a_carry_ends_at_the_drop_configuration_with_the_wrist_turned_its_way(crate_model):
+    """The drop pose has a second configuration with the wrist (the last joint) turned the
+    other way (the jaws and the crate are symmetric): at the same pose, clear of the crate. A
+    carry from a grasp whose wrist is turned that way ends there (`DropFrom`), by the travel
+    time at the speed limits; from the hub's side it ends at the hub."""
+    from pydrake.math import RotationMatrix
+
+    from hrc_planner.planning.core import DropConfigurations
+    from hrc_planner.planning.settings import PlannerConfig
+    from hrc_planner.planning.waypoints import Waypoints
+
+    model, crate = crate_model
+    X_drop = RigidTransform(RotationMatrix.MakeXRotation(np.pi), np.asarray(crate.xyz) + [0, 0, 0.12])
+    drops = DropConfigurations(model, X_drop, Q_HOME, margin=0.01)
+    assert len(drops) == 2
+    hub, turned = drops
+    assert abs(turned[-1] - hub[-1]) > 0.5 * np.pi
+    for q in drops:
+        X = model.X_WG(q)
+        assert np.all(np.abs(X.translation() - X_drop.translation()) <= 0.003 + 1e-6)
+        assert np.dot(X.rotation().col(2), X_drop.rotation().col(2)) > np.cos(0.11)  # pointing down
+        assert model.MinDistance(q) >= 0.01
+    wp = Waypoints(model, PlannerConfig(), Q_HOME, q_hub=hub, drops=[turned])
+    near_turned = turned + np.array([0.3, -0.2, 0.1, 0.2, 0.0, 0.1, 0.2])
+    assert wp.TravelTime(near_turned, turned) < wp.TravelTime(near_turned, hub) - 0.1
+    assert np.array_equal(wp.DropFrom(near_turned), turned)
+    assert np.array_equal(wp.DropFrom(hub + 0.1), hub)
+    assert wp.ReturnTime(near_turned) == pytest.approx(wp.TravelTime(near_turned, turned))
+
+
 def test_a_carried_cap_is_kept_clear_of_the_scene(board_model):
     """The planning scene does not hold a carried mushroom. Around the board, the arm's own path
     would sweep a cap held in front of the jaws through it; given the cap (`held_cap`), every

@@ -50,6 +50,9 @@ class FakeWaypoints:
         """At 1 rad/s per joint."""
         return float(np.max(np.abs(np.asarray(q_b) - np.asarray(q_a))))
 
+    def DropFrom(self, q):
+        return self.q_hub  # one drop configuration
+
     def Reference(self, waypoints, slow=False):
         self.references.append((np.asarray(waypoints), slow))
         return Line(waypoints)

@@ -63,7 +63,18 @@ DROP_IK_SEEDS = 4
 
 def DropConfiguration(model: PlanningModel, X_WDrop: RigidTransform, q_home: np.ndarray, *, margin: float,
                       seeds: int = DROP_IK_SEEDS) -> np.ndarray:  # fmt: skip
-    """The arm configuration at the drop pose over the crate, where the arm waits between picks.
+    """The arm configuration at the drop pose over the crate, where the arm waits between picks
+    (the first of `DropConfigurations`)."""
+    return DropConfigurations(model, X_WDrop, q_home, margin=margin, seeds=seeds)[0]
+
+
+def DropConfigurations(model: PlanningModel, X_WDrop: RigidTransform, q_home: np.ndarray, *, margin: float,
+                       seeds: int = DROP_IK_SEEDS) -> list[np.ndarray]:  # fmt: skip
+    """The arm configurations at the drop pose over the crate: first the one the arm waits at
+    between picks, then, where the IK has one, the best with the wrist (the last joint) turned
+    the other way, by more than a quarter turn (the pose turned half a turn about the approach
+    axis): a carry whose grasp has the wrist turned that way goes there instead, a second or
+    more of wrist travel less.
 
     The IK has many solutions there (the elbow up or down, the wrist turned either way), and the
     one nearest the seed in joint space may be a second or more of wrist travel from the shelf
@@ -87,7 +98,7 @@ def DropConfiguration(model: PlanningModel, X_WDrop: RigidTransform, q_home: np.
     rng = np.random.default_rng(0)  # the same candidates every time: the hub is part of the scenario
     starts += [rng.uniform(model.q_lower, model.q_upper) for _ in range(seeds)]
     v = np.maximum(model.v_max, 1e-6)
-    best, best_key = None, (np.inf, np.inf)
+    found = []
     for turn in (0.0, np.pi):
         X = X_WDrop @ RigidTransform(RotationMatrix.MakeZRotation(turn))
         for q0 in starts:
@@ -95,14 +106,16 @@ def DropConfiguration(model: PlanningModel, X_WDrop: RigidTransform, q_home: np.
             if not ok or model.MinDistance(q) < margin:
                 continue
             # The travel time, then the joint-space distance (of solutions equally far in time).
-            key = (round(float(np.max(np.abs(q - q_home) / v)), 2), float(np.linalg.norm(q - q_home)))
-            if key < best_key:
-                best, best_key = q, key
-    if best is None:
+            found.append(((round(float(np.max(np.abs(q - q_home) / v)), 2), float(np.linalg.norm(q - q_home))), q))
+    if not found:
         best, ok = model.SolveIK(X_WDrop, q_home, free_yaw=True, angle_tolerance=0.3)
         if not ok:
             raise ValueError("the crate drop pose is not reachable by the arm")
-    return best
+        return [best]
+    found.sort(key=lambda kq: kq[0])
+    best = found[0][1]
+    turned = [q for _, q in found if abs(q[-1] - best[-1]) > 0.5 * np.pi]
+    return [best] + turned[:1]
 
 
 class PlannerCore:
@@ -167,8 +180,9 @@ class PlannerCore:
                              ("carry_accelerations", self.carry_accelerations)):  # fmt: skip
             if forces is not None and not all(np.isfinite(f) and f > 0 for f in forces):
                 raise ValueError(f"{name} must be finite and > 0, got {forces}")
-        self.q_drop = DropConfiguration(model, X_WDrop, self.q_home, margin=2.0 * s.static_margin)
-        self.waypoints = Waypoints(model, s, self.q_home, mushroom_geometries, q_hub=self.q_drop)
+        drops = DropConfigurations(model, X_WDrop, self.q_home, margin=2.0 * s.static_margin)
+        self.q_drop = drops[0]
+        self.waypoints = Waypoints(model, s, self.q_home, mushroom_geometries, q_hub=self.q_drop, drops=drops[1:])
 
     # ------------------------------------------------------------------ state
     def Initialize(self, q: np.ndarray) -> PlannerState:

@@ -61,7 +61,8 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     if st.mode == Mode.DETACH and tp is not None:
         return wp.PullOutReference(np.vstack([q_cmd, tp.lift[1:]]))
     if st.mode == Mode.CARRY:
-        waypoints = path(park, fingers=CLOSED_FINGER, held=st.target, via=() if tp is None else tp.stages_out,
+        # To the drop pose with the wrist turned the way it is (the jaws and the crate are symmetric).
+        waypoints = path(wp.DropFrom(start), fingers=CLOSED_FINGER, held=st.target, via=() if tp is None else tp.stages_out,
                          held_cap=st.held_cap)  # fmt: skip
         return None if waypoints is None else wp.HeldReference(waypoints, core.CarryAcceleration(st.target))
     if st.mode == Mode.LOWER and st.lower_to is not None:

@@ -107,15 +107,19 @@ class Waypoints:
         q_hub: [n] where the arm comes from and returns to between picks (the drop pose over
             the crate); the IK branch of each grasp is chosen for the shortest round trip from
             it (default: q_home).
+        drops: [n] each: other configurations at the drop pose (the wrist turned the other
+            way); a carry ends at whichever of them and the hub is quickest to reach.
     """
 
     def __init__(self, model: PlanningModel, settings: PlannerConfig, q_home: np.ndarray,
-                 mushroom_geometries: Optional[Sequence] = None, q_hub: Optional[np.ndarray] = None):  # fmt: skip
+                 mushroom_geometries: Optional[Sequence] = None, q_hub: Optional[np.ndarray] = None,
+                 drops: Sequence[np.ndarray] = ()):  # fmt: skip
         self.model = model
         self.settings = settings
         self.q_home = np.asarray(q_home, dtype=float)
         # Where the arm comes from and goes back to between picks (the crate's drop pose).
         self.q_hub = self.q_home if q_hub is None else np.asarray(q_hub, dtype=float)
+        self.drops = [self.q_hub] + [np.asarray(q, dtype=float) for q in drops]
         self.mushroom_geometries = [frozenset(g) for g in (mushroom_geometries or [])]
         self.mushroom_bodies = [model.BodiesOf(g) for g in self.mushroom_geometries]
         # The edge checks let the fingers touch the target (its stipe goes between the pads);
@@ -377,7 +381,7 @@ class Waypoints:
     def _ByTravel(self, candidates: list) -> list:
         """Grasp candidates, the quickest first: by the estimated round trip from the hub (the
         travel time to the pre-grasp's IK, solved from the hub without the scene, either half of
-        the jaws, twice) plus `QUALITY_SECONDS` per unit of quality below the best candidate's.
+        the jaws, and back from there to the nearer drop configuration) plus `QUALITY_SECONDS` per unit of quality below the best candidate's.
         A candidate whose IK fails goes last (by quality). The detector's or oracle's order
         alone took one wrist turned 2 rad round where another grasp of the same stipe needed
         none (a round trip of 3.0 s against 1.4 s)."""
@@ -391,7 +395,7 @@ class Waypoints:
                 X = RigidTransform(R, p - self.settings.pregrasp_distance * R.col(2)) @ flip
                 q, ok = self.model.SolveIK(X, self.q_hub, position_tolerance=0.005, angle_tolerance=0.1)
                 if ok:
-                    estimate = min(estimate, 2.0 * self.TravelTime(self.q_hub, q))
+                    estimate = min(estimate, self.TravelTime(self.q_hub, q) + self.ReturnTime(q))
             return (estimate + QUALITY_SECONDS * (best - g.quality), -g.quality)
 
         return sorted(candidates, key=key)
@@ -422,9 +426,21 @@ class Waypoints:
         v = np.maximum(self.model.v_max * self.settings.velocity_scale, 1e-6)
         return float(np.max(np.abs(np.asarray(q_b) - np.asarray(q_a)) / v))
 
+    def DropFrom(self, q: np.ndarray) -> np.ndarray:
+        """The drop configuration (`drops`, the hub first) quickest to reach from q at the joints'
+        speed limits; the hub where none is quicker by more than a tick's worth (0.1 s)."""
+        times = [self.TravelTime(q, d) for d in self.drops]
+        best = int(np.argmin(times))
+        return self.drops[best] if times[best] < times[0] - 0.1 else self.q_hub
+
     def RoundTrip(self, plan: TargetPlan) -> float:
-        """Travel time hub -> pre-grasp plus pull-out end -> hub, and the straight approach [s]."""
-        return self.TravelTime(self.q_hub, plan.q_pre) + self.TravelTime(plan.lift[-1], self.q_hub) + plan.descend_s
+        """Travel time hub -> pre-grasp plus pull-out end -> drop pose (`DropFrom`), and the
+        straight approach [s]."""
+        return self.TravelTime(self.q_hub, plan.q_pre) + self.ReturnTime(plan.lift[-1]) + plan.descend_s
+
+    def ReturnTime(self, q: np.ndarray) -> float:
+        """Travel time from q to the drop configuration a carry from there ends at [s]."""
+        return self.TravelTime(q, self.DropFrom(q))
 
     def ForMushroom(
         self, mushroom: int, grasps: list, q_seed: np.ndarray, *, cache: Optional[dict] = None,
