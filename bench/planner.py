@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
+from hrc_planner.errors import JsonText
 import os
 import platform
 import time
@@ -228,6 +228,7 @@ def RunScene(
     gripped_at, arrived_at, robot_target = None, None, None
     min_sep = np.inf
     static_contacts, was_touching, path_queries = 0, False, 0
+    contact_at = []  # "time:mode" where each static contact episode began
     trace = []
     n_ticks = int(round(max_episode_s * base.settings.rate_hz))
     tick = 1.0 / base.settings.rate_hz
@@ -274,7 +275,9 @@ def RunScene(
         with model.contact.Ignoring(core.waypoints.Bodies(removed + held), core.waypoints.Bodies(between)):
             for tau in t + np.arange(0.0, tick, 0.02):
                 touching |= not model.contact.ConfigFree(loop.Commanded(tau)[0], 0.5 * min(st.gripper[1], 0.08))
-        static_contacts += int(touching and not was_touching)
+        if touching and not was_touching:
+            static_contacts += 1
+            contact_at.append(f"{t:.1f}:{plan.mode}")
         was_touching = touching
         # True separation and arrival along the committed plan until the next tick.
         for tau in t + np.arange(0.0, tick, 0.02):
@@ -300,8 +303,9 @@ def RunScene(
     if mode == "co_picking" and success and arrived_at is not None and t_grip_op is not None:
         meet_err = abs(arrived_at - t_grip_op)
     summary = (f"scene {scene} {mode} op_target={op_target} t_grip_op={t_grip_op} robot={robot_target} "
-               f"gripped={gripped_at} arrived={arrived_at} sep={min_sep:.3f} | " + " ".join(trace))  # fmt: skip
-    return dict(mode=mode, success=success, contact_free=min_sep > 0.0, min_sep=min_sep,
+               f"gripped={gripped_at} arrived={arrived_at} sep={min_sep:.3f} static={static_contacts}"
+               f"{'@' + ','.join(contact_at) if contact_at else ''} | " + " ".join(trace))  # fmt: skip
+    return dict(scene=scene, mode=mode, success=success, contact_free=min_sep > 0.0, min_sep=min_sep,
                 meet_err=meet_err, static_contacts=static_contacts,
                 protective_stops=loop.state.diagnostics.protective_stops,
                 replan_ms=replan_ms, path_ms=path_ms, tick_ms=tick_ms, trace=summary)  # fmt: skip
@@ -385,7 +389,7 @@ def main() -> None:
     print(f"hrc_planner planner bench, seed {args.seed}, {platform.processor() or platform.machine()}")
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")
-    print(json.dumps({
+    print(JsonText({
         "scenes": len(results), "success_rate": rate("success"), "contact_free_rate": rate("contact_free"),
         "min_separation_m": min(r["min_sep"] for r in results),
         "meeting_time_error_ms_p50": _Percentile(meet, 50), "replan_ms_p50": _Percentile(replan_ms, 50),
@@ -393,6 +397,7 @@ def main() -> None:
         "robot_static_contacts": sum(r["static_contacts"] for r in results),
         "protective_stops": sum(r["protective_stops"] for r in results),
         "path_ms_p50": _Percentile(path_ms, 50), "path_ms_p99": _Percentile(path_ms, 99), "path_queries": len(path_ms),
+        "static_contact_scenes": [r["scene"] for r in results if r["static_contacts"]],
     }))  # fmt: skip
 
 

@@ -487,8 +487,9 @@ def test_on_the_straight_approach_the_static_margin_does_not_push_the_hand_sidew
 
 def test_a_carry_is_slowed_to_what_its_grip_holds(model):
     """A carried mushroom's reference keeps the hand's acceleration within the carry grip's
-    limit: uniformly slowed (same path, velocities / k, accelerations / k^2) where the
-    free-space timing would accelerate harder, left as it is where it would not."""
+    limit where the free-space timing would accelerate harder (along the same path: uniformly
+    slowed, velocities / k, accelerations / k^2, or re-timed with lower joint accelerations,
+    whichever is faster), left as it is where it would not."""
     from hrc_planner.planning.timing import StretchTime
 
     wp = MakePlanner(model).core.waypoints
@@ -498,6 +499,7 @@ def test_a_carry_is_slowed_to_what_its_grip_holds(model):
     assert peak > 4.0
     slow = wp.HeldReference(waypoints, 4.0)
     assert slow.duration > fast.duration
+    assert slow.duration <= StretchTime(fast, float(np.sqrt(peak / 4.0))).duration + 1e-9
     np.testing.assert_allclose(slow.value(slow.duration), fast.value(fast.duration), atol=1e-9)
     # Independently of HandAcceleration: finite differences at 2 ms of the hand's positions.
     t = np.arange(0.0, slow.duration, 0.002)

@@ -266,7 +266,10 @@ class PlannerCore:
             if not ok:
                 continue
             with static.Ignoring(wp.Bodies([*st.removed, st.target])):
-                if static.SplineFree(np.stack([q_cmd, q_over, q_low]), 0.006):
+                # Down in one straight joint-space line (its footprint shift on the way: a stop
+                # at q_over, a centimetre off, made a spline that bends back on itself, 0.1 s
+                # slower), and back up to q_over after the release.
+                if static.SplineFree(np.stack([q_cmd, q_low]), 0.006) and static.SplineFree(np.stack([q_low, q_over]), 0.006):
                     return q_over, q_low
         return None
 

@@ -66,13 +66,10 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
                          held_cap=st.held_cap)  # fmt: skip
         return None if waypoints is None else wp.HeldReference(waypoints, core.CarryAcceleration(st.target))
     if st.mode == Mode.LOWER and st.lower_to is not None:
-        over = []
-        # Still at the carry's height (not a re-timing on the way down): over the crate first.
-        if st.exit_via is not None and wp.Height(q_cmd) >= wp.Height(st.exit_via) - 0.01:
-            over = [st.exit_via]
-        # At free-space speed: the way down was checked against the crate, and the mushroom is
-        # still in the hand (TOPP-RA brings it to rest at the release height).
-        return wp.HeldReference(np.vstack([q_cmd, *over, st.lower_to]), core.CarryAcceleration(st.target))
+        # At free-space speed, straight down (a re-timing on the way down too): the way down was
+        # checked against the crate, and the mushroom is still in the hand (TOPP-RA brings it to
+        # rest at the release height).
+        return wp.HeldReference(np.vstack([q_cmd, st.lower_to]), core.CarryAcceleration(st.target))
     if st.mode == Mode.IDLE and wp.TravelTime(start, park) <= PARK_TOLERANCE_S:
         # Near the hub already (out of the crate after a release): wait there.
         return wp.Reference(np.vstack([q_cmd, start])) if prefix else None

@@ -50,6 +50,9 @@ GRASP_SLIDES_M = (0.0, 0.004, 0.008)
 STAGE_DISTANCES_M = (0.06, 0.12, 0.2, 0.3)
 # The spacing of the samples that measure a carried mushroom's acceleration in the hand [s].
 HAND_ACCELERATION_STEP_S = 0.01
+# A carry's reference is timed again with lower joint accelerations this many times at most
+# before what is left of its excess hand acceleration is removed uniformly.
+HELD_REFINEMENTS = 2
 # What a grasp candidate's quality is worth against travel when the candidates of one mushroom
 # are ranked [s per unit of quality]: a grasp 0.1 less likely to hold is taken for 0.1 s less.
 QUALITY_SECONDS = 1.0
@@ -233,16 +236,32 @@ class Waypoints:
         return float(np.max(np.linalg.norm(np.diff(p, 2, axis=0), axis=1)) / step**2)
 
     def HeldReference(self, waypoints: np.ndarray, max_acceleration: Optional[float]) -> TimedTrajectory:
-        """The free-space reference of a carried mushroom, slowed uniformly (`StretchTime`) where
-        the hand would accelerate harder than the carry grip holds (`max_acceleration`
-        [m/s^2], None: no limit): the mushroom would slip or turn in the pads."""
+        """The free-space reference of a carried mushroom, slowed where the hand would accelerate
+        harder than the carry grip holds (`max_acceleration` [m/s^2], None: no limit): the
+        mushroom would slip or turn in the pads.
+
+        The faster of two: slowed uniformly (`StretchTime`: speeds / k, accelerations / k^2),
+        or timed again with the joints' acceleration limits lowered by the excess (up to
+        `HELD_REFINEMENTS` times; the speeds kept where the path is straight) and what is left
+        removed uniformly. Either way the limit holds on the samples."""
         reference = self.Reference(waypoints)
         if max_acceleration is None:
             return reference
+        limit = max(float(max_acceleration), 1e-3)
         peak = self.HandAcceleration(reference)
-        if peak <= max_acceleration:
+        if peak <= limit:
             return reference
-        return StretchTime(reference, float(np.sqrt(peak / max(max_acceleration, 1e-3))))
+        best = StretchTime(reference, float(np.sqrt(peak / limit)))
+        timing = self.timing
+        for _ in range(HELD_REFINEMENTS):
+            timing = dataclasses.replace(timing, acceleration_scale=timing.acceleration_scale * min(1.0, 0.97 * limit / peak))
+            slowed = TimeParameterizePath(waypoints, timing)
+            peak = self.HandAcceleration(slowed)
+            if peak <= limit:
+                break
+        if peak > limit:
+            slowed = StretchTime(slowed, float(np.sqrt(peak / limit)))
+        return slowed if slowed.duration < best.duration else best
 
     def DescendReference(self, waypoints: np.ndarray) -> TimedTrajectory:
         """The straight approach [K, n] (pre-grasp ... grasp): at the free-space limits but for its
