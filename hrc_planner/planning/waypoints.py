@@ -80,6 +80,29 @@ def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingCo
     return timing(0.85, 0.9), timing(0.25, 0.6)
 
 
+def WithinHandAcceleration(waypoints: np.ndarray, reference: TimedTrajectory, timing: TimingConfig,
+                           peak_of: Callable[[TimedTrajectory], float], limit: float) -> TimedTrajectory:  # fmt: skip
+    """`reference` (the waypoints timed with `timing`) slowed so that its hand acceleration
+    (`peak_of`, m/s^2) is at most `limit`: the faster of two, slowed uniformly (`StretchTime`:
+    speeds / k, accelerations / k^2), or timed again with the joints' acceleration limits lowered
+    by the excess (up to `HELD_REFINEMENTS` times; the speeds kept where the path is straight)
+    and what is left removed uniformly. Either way the limit holds on the samples."""
+    limit = max(limit, 1e-3)
+    peak = peak_of(reference)
+    if peak <= limit:
+        return reference
+    best = StretchTime(reference, float(np.sqrt(peak / limit)))
+    for _ in range(HELD_REFINEMENTS):
+        timing = dataclasses.replace(timing, acceleration_scale=timing.acceleration_scale * min(1.0, 0.97 * limit / peak))
+        slowed = TimeParameterizePath(waypoints, timing)
+        peak = peak_of(slowed)
+        if peak <= limit:
+            break
+    if peak > limit:
+        slowed = StretchTime(slowed, float(np.sqrt(peak / limit)))
+    return slowed if slowed.duration < best.duration else best
+
+
 def _Union(per_mushroom: Sequence[frozenset], mushrooms) -> frozenset:
     """The union of `per_mushroom[m]` over the ids in `mushrooms` (None and unknown ids skipped)."""
     out = frozenset()
@@ -238,30 +261,11 @@ class Waypoints:
     def HeldReference(self, waypoints: np.ndarray, max_acceleration: Optional[float]) -> TimedTrajectory:
         """The free-space reference of a carried mushroom, slowed where the hand would accelerate
         harder than the carry grip holds (`max_acceleration` [m/s^2], None: no limit): the
-        mushroom would slip or turn in the pads.
-
-        The faster of two: slowed uniformly (`StretchTime`: speeds / k, accelerations / k^2),
-        or timed again with the joints' acceleration limits lowered by the excess (up to
-        `HELD_REFINEMENTS` times; the speeds kept where the path is straight) and what is left
-        removed uniformly. Either way the limit holds on the samples."""
+        mushroom would slip or turn in the pads (`WithinHandAcceleration`)."""
         reference = self.Reference(waypoints)
         if max_acceleration is None:
             return reference
-        limit = max(float(max_acceleration), 1e-3)
-        peak = self.HandAcceleration(reference)
-        if peak <= limit:
-            return reference
-        best = StretchTime(reference, float(np.sqrt(peak / limit)))
-        timing = self.timing
-        for _ in range(HELD_REFINEMENTS):
-            timing = dataclasses.replace(timing, acceleration_scale=timing.acceleration_scale * min(1.0, 0.97 * limit / peak))
-            slowed = TimeParameterizePath(waypoints, timing)
-            peak = self.HandAcceleration(slowed)
-            if peak <= limit:
-                break
-        if peak > limit:
-            slowed = StretchTime(slowed, float(np.sqrt(peak / limit)))
-        return slowed if slowed.duration < best.duration else best
+        return WithinHandAcceleration(waypoints, reference, self.timing, self.HandAcceleration, float(max_acceleration))
 
     def DescendReference(self, waypoints: np.ndarray) -> TimedTrajectory:
         """The straight approach [K, n] (pre-grasp ... grasp): at the free-space limits but for its
