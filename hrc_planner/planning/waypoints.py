@@ -404,7 +404,8 @@ class Waypoints:
     def _ByTravel(self, candidates: list) -> list:
         """Grasp candidates, the quickest first: by the estimated round trip from the hub (the
         travel time to the pre-grasp's IK, solved from the hub without the scene, either half of
-        the jaws, and back from there to the nearer drop configuration) plus `QUALITY_SECONDS` per unit of quality below the best candidate's.
+        the jaws, and back from there to the nearer drop configuration) plus `QUALITY_SECONDS`
+        per unit of quality below the best candidate's.
         A candidate whose IK fails goes last (by quality). The detector's or oracle's order
         alone took one wrist turned 2 rad round where another grasp of the same stipe needed
         none (a round trip of 3.0 s against 1.4 s)."""
