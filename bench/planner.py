@@ -4,7 +4,8 @@
 
 Each scene is seeded: a picking operator (its own seed, anthropometry of the default preset)
 reaches for a mushroom of the default workcell; the robot starts halfway between its home pose and
-the pre-grasp of a random reachable mushroom (perturbed by up to 0.1 rad per joint). Even scenes
+the pre-grasp of a random reachable mushroom (perturbed by up to 0.1 rad per joint; a start that
+touches the shelf, a bag or a mushroom is drawn again). Even scenes
 run the planner in "co_picking" mode against a synthetic minimum-jerk reach of the right hand
 (`MinimumJerkReach`: a random reachable mushroom, random start 1-2 s and duration 1.2-2.2 s,
 the hand ending on the far side of the stipe from the robot's best grasp; the operator detaches
@@ -35,6 +36,10 @@ import time
 from typing import Optional
 
 import numpy as np
+
+
+# Draws of the robot's start per scene until one is free of the static scene.
+START_DRAWS = 50
 
 
 class MinimumJerkReach:
@@ -219,7 +224,10 @@ def RunScene(
     t0 = round(max(0.0, t_reach - lead_s), 1)
     # The robot waits between home and the pre-grasp of a random reachable mushroom.
     ready = target(reachable[int(rng.integers(len(reachable)))]).q_pre
-    q0 = 0.5 * (core.q_home + ready) + rng.uniform(-0.1, 0.1, base.n)
+    for _ in range(START_DRAWS):  # a start touching the scene is no scene: drawn again
+        q0 = 0.5 * (core.q_home + ready) + rng.uniform(-0.1, 0.1, base.n)
+        if model.contact.ConfigFree(q0, 0.04):
+            break
     status = np.full(n_mush, ON_BAG)
     loop = KinematicLoop(planner, q0)
     loop.SetInputs(grasps=grasps, caps=caps, status=status)
