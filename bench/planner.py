@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from hrc_planner.errors import JsonText
 import os
 import platform
 import time
@@ -37,6 +36,7 @@ from typing import Optional
 
 import numpy as np
 
+from hrc_planner.errors import JsonText
 
 # Draws of the robot's start per scene until one is free of the static scene.
 START_DRAWS = 50
