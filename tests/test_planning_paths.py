@@ -496,7 +496,7 @@ def test_a_carry_ends_at_the_drop_configuration_with_the_wrist_turned_its_way(cr
 
 def test_a_carried_cap_is_kept_clear_of_the_scene(board_model):
     """The planning scene does not hold a carried mushroom. Around the board, the arm's own path
-    would sweep a cap held in front of the jaws through it; given the cap (`held_cap`), every
+    would sweep a cap held in front of the jaws through it; given the cap (`held_spheres`), every
     configuration of the path keeps it the padding clear (checked here by SceneGraph's
     point distances along the spline the timing follows); a path without it is kept when no
     path can (the cap in the board at the start)."""
@@ -513,7 +513,7 @@ def test_a_carried_cap_is_kept_clear_of_the_scene(board_model):
         return min(m.PointClearance(path.value(x)[:, 0], cap[0], max_distance=0.2) for x in np.linspace(0, knots[-1], 200))
 
     assert clearance(arm_only) < cap[1]  # the arm alone would sweep the cap through the board
-    carried = wp.Path(Q_A, Q_B, fingers=0.0, held_cap=cap)
+    carried = wp.Path(Q_A, Q_B, fingers=0.0, held_spheres=[cap])
     assert carried is not None
     np.testing.assert_allclose(carried[[0, -1]], [Q_A, Q_B])
     assert clearance(carried) >= cap[1] + m.path_config.padding - 0.003  # the padding, up to the edge step's sag
@@ -524,4 +524,4 @@ def test_a_carried_cap_is_kept_clear_of_the_scene(board_model):
             inside = q
             break
     assert inside is not None
-    assert wp.Path(inside, Q_B, fingers=0.0, held_cap=cap) is not None
+    assert wp.Path(inside, Q_B, fingers=0.0, held_spheres=[cap]) is not None

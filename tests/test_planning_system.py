@@ -516,3 +516,42 @@ def test_a_carry_is_slowed_to_what_its_grip_holds(model):
     np.testing.assert_allclose(k2.acceleration(2.0 * t0), 0.25 * fast.acceleration(t0), atol=1e-6)
     with pytest.raises(ValueError):
         StretchTime(fast, 0.5)
+
+
+def test_a_held_mushroom_is_its_cap_and_its_stipe_out_to_the_base():
+    """The carried mushroom as spheres in the grasp frame: the cap's sphere where it is measured,
+    and the stipe (from the planning scene's cylinder) a radius apart out to its base; where the
+    cap has slipped in the hand the stipe moves with it. The gate's and the paths' clearance of
+    it (PointsClearance) is the nearest sphere's, checked against SceneGraph's distances."""
+    from hrc_planner.planning import waypoints as W
+
+    model, spec = _OneMushroomModel(0.045)
+    geometries = model.BodyGeometries(spec.name)
+    top, base, radius = model.StipeAxis(geometries)
+    np.testing.assert_allclose(base, spec.p_WM, atol=1e-9)
+    np.testing.assert_allclose(top, spec.p_WM + spec.z_cap * spec.stipe_axis_W, atol=1e-9)
+    assert radius == pytest.approx(0.5 * spec.stipe_diameter)
+    wp = W.Waypoints(model, PlannerConfig(), Q_HOME, [geometries])
+    plan, _ = wp.ForMushroom(0, [GraspCandidate(spec.X_WG(0.62), 0.024, 1.0, 0)], Q_HOME)
+    X, q = plan.X_WG, plan.descend[-1]  # gripped there
+    X_WG = model.X_WG(q)
+    cap = np.array([*top, 0.5 * spec.cap_diameter])
+    for slip in (np.zeros(3), np.array([0.0, 0.004, -0.003])):
+        spheres = W.HeldSpheres(model, geometries, cap + [*slip, 0.0], q, X)
+        centres = np.array([X_WG.multiply(p) for p, _ in spheres])
+        np.testing.assert_allclose(centres[0], top + slip, atol=1e-6)
+        assert spheres[0][1] == pytest.approx(0.03)
+        on_axis = centres[1:] - (base + slip)
+        along = on_axis @ spec.stipe_axis_W
+        np.testing.assert_allclose(on_axis - np.outer(along, spec.stipe_axis_W), 0.0, atol=2e-3)  # the IK's tolerance
+        assert along[0] == pytest.approx(0.0, abs=2e-3) and np.all(np.diff(along) > 0)  # from the base up
+        assert np.all(np.abs(np.diff(along)) <= radius + 1e-9)  # a radius apart: no gaps
+        assert all(r == pytest.approx(radius) for _, r in spheres[1:])
+        assert np.all(spec.z_cap - along + radius > 0.03 - 2e-3)  # none inside the cap's sphere
+    # Without the grasp frame or a stipe, the cap alone.
+    assert len(W.HeldSpheres(model, geometries, cap, q, None)) == 1
+    # A sphere's clearance is its centre's signed distance less its radius: on the welded stipe's
+    # axis (the IK's 3 mm off it at most) that is between -2 and -1 radii less the offset.
+    d = model.PointsClearance(q, spheres[-1:], max_distance=0.2)
+    assert -2 * radius - 1e-6 <= d <= -radius + 0.003
+    assert model.PointsClearance(q, spheres, ignore_geometries=frozenset(geometries), max_distance=0.2) > 0.0

@@ -9,7 +9,7 @@ import pytest
 
 from hrc_planner.planning.settings import PLANNER_MODES, PlannerConfig
 from hrc_planner.planning.strategies import STRATEGIES, CoPicking, Handover, Independent, MakeStrategy
-from hrc_planner.planning.task import PhaseReference, StepTask
+from hrc_planner.planning.task import OPEN, PhaseReference, StepEvading, StepTask
 from hrc_planner.planning.types import Mode, MushroomStatus, Observation, PlannerState, TargetPlan
 from hrc_planner.skeleton.frame import PredictedMotion
 
@@ -74,7 +74,7 @@ class FakeWaypoints:
     def Bodies(self, mushrooms):
         return frozenset(m for m in mushrooms if m is not None)
 
-    def Path(self, q_a, q_b, *, fingers, removed=(), held=None, between=None, stats=None, via=(), held_cap=None):
+    def Path(self, q_a, q_b, *, fingers, removed=(), held=None, between=None, stats=None, via=(), held_spheres=None):
         """The straight segment (a free workspace)."""
         self.paths.append((np.asarray(q_a), np.asarray(q_b), fingers, held))
         return np.vstack([q_a, q_b])
@@ -114,7 +114,7 @@ class FakeCore:
     def ReleasePose(self, st, obs, q_cmd):
         return None  # no crate: let go where the carry ends
 
-    def HeldCap(self, obs, target):
+    def HeldSpheres(self, obs, target, X_WGrasp=None):
         return None  # no caps observed
 
     def CarryAcceleration(self, target):
@@ -210,6 +210,33 @@ def test_a_stalled_approach_is_given_up():
     # From an approach the arm may reselect at once (with reselect=True: no failure marking).
     StepTask(core, st, Obs(2.7, q, [ON_BAG]), q)
     assert core.strategy.calls[-1] is True
+
+
+@pytest.mark.parametrize("mode", [Mode.DESCEND, Mode.GRIP, Mode.DETACH])
+def test_a_stand_off_at_the_grasp_opens_the_jaws_and_gives_the_target_up(mode):
+    """The operator stays within the evasion distance of an arm that cannot move aside (jaws at a
+    stipe on its bag): after stall_timeout_s the target is given up, the jaws open first."""
+    core = FakeCore(PlannerConfig(stall_timeout_s=2.5, release_time_s=0.4), Chooses(0, Waypoint()))
+    st = PlannerState(mode=mode, target=0, target_plan=Waypoint(), mode_start=0.0, gripper=(1.0, 0.03, 12.0))
+    st.evading = True
+    StepEvading(core, st, 10.0, was_evading=False)  # the evasion begins
+    assert st.evade_since == 10.0
+    for t in (10.1, 11.5, 12.5):
+        StepEvading(core, st, t, was_evading=True)
+        assert st.mode == mode and st.target == 0 and st.gripper[0] == 1.0  # waits, still holding on
+    StepEvading(core, st, 12.6, was_evading=True)
+    assert st.mode == Mode.RETREAT and st.target is None and 0 in st.failed and st.gripper == OPEN
+    if mode in (Mode.GRIP, Mode.DETACH):  # open before the arm moves; the way out is kept
+        assert st.open_until == pytest.approx(13.0) and st.target_plan is not None
+
+
+@pytest.mark.parametrize("mode", [Mode.CARRY, Mode.LOWER, Mode.APPROACH])
+def test_a_long_evasion_never_lets_a_held_mushroom_go(mode):
+    core = FakeCore(PlannerConfig(stall_timeout_s=2.5), Chooses(0, Waypoint()))
+    st = PlannerState(mode=mode, target=0, target_plan=Waypoint(), gripper=(1.0, 0.03, 8.0), evading=True)
+    StepEvading(core, st, 0.0, was_evading=False)
+    StepEvading(core, st, 30.0, was_evading=True)
+    assert st.mode == mode and st.target == 0 and st.gripper == (1.0, 0.03, 8.0)
 
 
 def test_the_operator_taking_the_target_sends_the_robot_back():

@@ -2,7 +2,8 @@
 
 Before a tick's command is sent, the motion it commands until the next tick plus the braking
 that would follow is checked: edge by edge against the static scene (no contact, Drake's
-collision checker at zero padding), and sample by sample against the operator's capsules
+collision checker at zero padding; on a carry the mushroom in the hand too, as its spheres),
+and sample by sample against the operator's capsules
 predicted for each time, inflated by the human's position uncertainty and by the prediction's
 spread at that time. A motion is certified when it touches nothing static (or, where the arm
 already touches, goes no deeper) and never brings the robot closer to the operator than
@@ -87,6 +88,15 @@ def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: fl
         static_free = model.contact.PolylineFree(q, fingers)
     if not static_free and not _NoDeeper(model, wp, q, [*st.removed, held, between]):
         return Verdict(False, "static")
+    if st.mode == Mode.CARRY and held is not None and st.held_spheres:
+        # The carried mushroom, which the scene holds where it grew, not in the hand: no
+        # contact, or, touching already, no deeper.
+        geometries = wp.Geometries([*st.removed, held])
+        reach = 0.01 + max(r for _, r in st.held_spheres)
+        d = np.array([model.PointsClearance(qk, st.held_spheres, ignore_geometries=geometries, max_distance=reach)
+                      for qk in q])  # fmt: skip
+        if d.min() < 0.0 and not (d[0] < 0.0 and d.min() >= d[0] - 1e-4):
+            return Verdict(False, "static")
     pred = st.prediction
     if pred is None:
         return Verdict(True)

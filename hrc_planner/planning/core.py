@@ -34,9 +34,9 @@ from hrc_planner.planning.rendezvous import MeetingRate
 from hrc_planner.planning.safety import SeparationMonitor
 from hrc_planner.planning.settings import PlannerConfig
 from hrc_planner.planning.strategies import MakeStrategy, OperatorIntent, Rescan
-from hrc_planner.planning.task import PhaseReference, StepTask
+from hrc_planner.planning.task import PhaseReference, StepEvading, StepTask
 from hrc_planner.planning.types import ON_ITS_BAG, Mode, MushroomStatus, Observation, Plan, PlannerState
-from hrc_planner.planning.waypoints import Waypoints
+from hrc_planner.planning.waypoints import HeldSpheres, Waypoints
 from hrc_planner.robot import PANDA_TCP_FRAME
 from hrc_planner.skeleton.body import CapsuleBodyModel
 
@@ -214,14 +214,14 @@ class PlannerCore:
             return None
         return self.carry_accelerations[target]
 
-    def HeldCap(self, obs: Observation, target: int) -> Optional[tuple]:
-        """The held mushroom's cap in the hand: (its centre in the grasp frame at the measured
-        arm configuration [3], its radius [m]), or None when the observation has no caps."""
+    def HeldSpheres(self, obs: Observation, target: int, X_WGrasp: Optional[RigidTransform] = None) -> Optional[tuple]:
+        """The held mushroom as spheres in the grasp frame (waypoints.HeldSpheres) from its cap as
+        measured now, at the measured arm configuration; None when the observation has no caps."""
         if target >= len(obs.caps) or not np.all(np.isfinite(obs.caps[target])):
             return None
-        cap = np.asarray(obs.caps[target], dtype=float)
-        p_G = self.model.X_WG(np.asarray(obs.q, dtype=float)).inverse().multiply(cap[:3])
-        return p_G, float(cap[3])
+        geometries = self.waypoints.mushroom_geometries
+        return HeldSpheres(self.model, geometries[target] if target < len(geometries) else (), obs.caps[target],
+                           np.asarray(obs.q, dtype=float), X_WGrasp)  # fmt: skip
 
     def ReleasePose(self, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Optional[tuple]:
         """(q_over, q_low) [n] each: over the crate at `q_cmd`'s height, and straight below it
@@ -309,7 +309,9 @@ class PlannerCore:
         if was_evading and not st.evading:
             st.reference = None  # resume the phase from where the evasion left the arm
 
-        if not st.evading:
+        if st.evading:
+            StepEvading(self, st, t, was_evading)
+        else:
             StepTask(self, st, obs, q_cmd)
         Rescan(st, frozenset(m for m, x in enumerate(obs.status) if x not in ON_ITS_BAG), obs.caps)
         meeting = self.strategy.IsMeeting(st.mode)

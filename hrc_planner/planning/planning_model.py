@@ -2,15 +2,16 @@
 
 The planner must evaluate kinematics and distances at configurations the robot is not in, so
 it keeps a separate, continuous-time MultibodyPlant + SceneGraph with the arm and the static
-scene (shelf, bags, pedestal, crates) but no mushrooms and no operator: those move, and enter
-the QP as analytic sphere/capsule obstacles instead.
+scene (shelf, bags, pedestal, crates, and the mushrooms welded where they grow: a query leaves
+out those picked) but no operator: it moves, and enters the QP as analytic capsules instead.
 """
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
+from pydrake.geometry import Cylinder
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.common import Parallelism
@@ -233,14 +234,49 @@ class PlanningModel:
         """The signed distance from the point P fixed in the grasp frame (`p_GP` [3], e.g. a
         carried cap's centre) at arm configuration q_arm to the nearest scene geometry that is
         not the robot's nor in `ignore_geometries` [m], or `max_distance` when none is closer."""
+        return self.PointsClearance(q_arm, [(p_GP, 0.0)], ignore_geometries=ignore_geometries, max_distance=max_distance)
+
+    def PointsClearance(self, q_arm: np.ndarray, spheres, *, ignore_geometries=frozenset(),
+                        max_distance: float = 0.1) -> float:  # fmt: skip
+        """The smallest clearance of spheres fixed in the grasp frame (`spheres`: (centre p_GP
+        [3], radius [m]) pairs, e.g. a carried mushroom's) to the scene, as `PointClearance`
+        less each radius [m] (`max_distance` less the radius where nothing is nearer)."""
         self.SetArm(q_arm)
-        p_WP = self.G.CalcPoseInWorld(self.plant_context).multiply(np.asarray(p_GP, dtype=float))
+        X_WG = self.G.CalcPoseInWorld(self.plant_context)
         query = self.scene_graph.get_query_output_port().Eval(self.sg_context)
-        best = max_distance
-        for d in query.ComputeSignedDistanceToPoint(p_WP, max_distance):
-            if d.id_G not in self._robot_geom and d.id_G not in ignore_geometries:
-                best = min(best, d.distance)
+        best = np.inf
+        for p_GP, radius in spheres:
+            d_min = max_distance
+            for d in query.ComputeSignedDistanceToPoint(X_WG.multiply(np.asarray(p_GP, dtype=float)), max_distance):
+                if d.id_G not in self._robot_geom and d.id_G not in ignore_geometries:
+                    d_min = min(d_min, d.distance)
+            best = min(best, d_min - float(radius))
         return float(best)
+
+    def StipeAxis(self, geometries) -> Optional[tuple]:
+        """(top [3], base [3], radius [m]) in world of the first cylinder among `geometries` (a
+        mushroom's stipe, welded where it grows; the end nearer the other geometries' centre, its
+        cap, is the top), or None."""
+        inspector = self.scene_graph.model_inspector()
+        cylinder, others = None, []
+        for g in geometries:
+            body, X_BG = self._geom_body.get(g, (None, None))
+            if body is None:
+                continue
+            X_WGeom = body.EvalPoseInWorld(self.plant_context).multiply(X_BG)
+            shape = inspector.GetShape(g)
+            if cylinder is None and isinstance(shape, Cylinder):
+                cylinder = (X_WGeom, shape)
+            else:
+                others.append(X_WGeom.translation())
+        if cylinder is None:
+            return None
+        X, shape = cylinder
+        half = 0.5 * shape.length() * X.rotation().col(2)
+        a, b = X.translation() + half, X.translation() - half
+        if others and np.linalg.norm(b - np.mean(others, axis=0)) < np.linalg.norm(a - np.mean(others, axis=0)):
+            a, b = b, a
+        return a, b, float(shape.radius())
 
     def GeometriesNamed(self, suffix: str, geometries=None) -> frozenset:
         """Of `geometries` (default: the robot's), those whose name ends with `suffix`."""

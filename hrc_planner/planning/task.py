@@ -28,6 +28,8 @@ PARK_TOLERANCE_S = 0.5  # IDLE waits where it is when the hub is this close (tra
 TIME_TOLERANCE_S = 1e-6
 # Phases that move through free space: their reference is a planned path.
 _MOVING = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT)
+# Phases with the jaws at a stipe still on its bag.
+_AT_GRASP = (Mode.DESCEND, Mode.GRIP, Mode.DETACH)
 
 
 def SetMode(st: PlannerState, mode: Mode, t: float) -> None:
@@ -63,7 +65,7 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     if st.mode == Mode.CARRY:
         # To the drop pose with the wrist turned the way it is (the jaws and the crate are symmetric).
         waypoints = path(wp.DropFrom(start), fingers=CLOSED_FINGER, held=st.target, via=() if tp is None else tp.stages_out,
-                         held_cap=st.held_cap)  # fmt: skip
+                         held_spheres=st.held_spheres)  # fmt: skip
         return None if waypoints is None else wp.HeldReference(waypoints, core.CarryAcceleration(st.target))
     if st.mode == Mode.LOWER and st.lower_to is not None:
         # At free-space speed, straight down (a re-timing on the way down too): the way down was
@@ -88,6 +90,39 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     return None
 
 
+def GiveUp(st: PlannerState, t: float, s, target: Optional[int], failed: bool, keep_plan: bool = False) -> None:
+    """Gives the target up and backs out (RETREAT); `s` the PlannerConfig."""
+    # From APPROACH the arm is clear of the bags: it may head for another target at once.
+    st.reselect = st.mode == Mode.APPROACH
+    if st.mode in (Mode.GRIP, Mode.DETACH):
+        # The pads are on a stipe still on its bag: open before the arm moves, then back
+        # out along the pull-out and the approach (the target plan is kept for that).
+        st.open_until = t + s.release_time_s
+        keep_plan = True
+    if failed:
+        st.failed = st.failed | {target}
+    st.target, st.held_spheres = None, None
+    if not keep_plan:
+        st.target_plan = None
+    st.meeting_time = None
+    st.gripper = OPEN
+    SetMode(st, Mode.RETREAT, t)
+
+
+def StepEvading(core, st: PlannerState, t: float, was_evading: bool) -> None:
+    """The task while the arm evades the operator: paused, but for a stand-off at the grasp.
+
+    With the jaws at a stipe still on its bag (DESCEND, GRIP, DETACH) the arm cannot move aside
+    (the plan keeps to its straight line) and brakes where it is; an operator who stays that
+    close, waiting for the arm to leave, would wait for ever. An evasion there longer than
+    `stall_timeout_s` gives the target up: the jaws open, and the arm backs out once the operator
+    lets it. A held mushroom (CARRY, LOWER) is never let go for it."""
+    if not was_evading:
+        st.evade_since = t
+    if st.mode in _AT_GRASP and st.target is not None and t - st.evade_since > core.settings.stall_timeout_s:
+        GiveUp(st, t, core.settings, st.target, failed=True)
+
+
 def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> None:
     """Picks the target and moves between phases (module docstring)."""
     s, strategy = core.settings, core.strategy
@@ -105,21 +140,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
     stalled = (st.reference is not None or st.mode in _MOVING) and t - st.last_progress > s.stall_timeout_s
 
     def give_up(failed: bool, keep_plan: bool = False):
-        # From APPROACH the arm is clear of the bags: it may head for another target at once.
-        st.reselect = st.mode == Mode.APPROACH
-        if st.mode in (Mode.GRIP, Mode.DETACH):
-            # The pads are on a stipe still on its bag: open before the arm moves, then back
-            # out along the pull-out and the approach (the target plan is kept for that).
-            st.open_until = t + s.release_time_s
-            keep_plan = True
-        if failed:
-            st.failed = st.failed | {target}
-        st.target, st.held_cap = None, None
-        if not keep_plan:
-            st.target_plan = None
-        st.meeting_time = None
-        st.gripper = OPEN
-        SetMode(st, Mode.RETREAT, t)
+        GiveUp(st, t, s, target, failed, keep_plan)
 
     def start(choice):
         m, plan, meeting = choice
@@ -165,7 +186,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
             SetMode(st, strategy.after_grip, t)
     elif st.mode == Mode.DETACH and done:
         if status[target] == MushroomStatus.HELD_BY_ROBOT:
-            st.held_cap = core.HeldCap(obs, target)
+            st.held_spheres = core.HeldSpheres(obs, target, None if tp is None else tp.X_WG)
             SetMode(st, Mode.CARRY, t)
         else:  # pulled out to the end without the stipe breaking away: let go
             give_up(failed=True)
@@ -184,7 +205,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         st.gripper = OPEN
         SetMode(st, Mode.RELEASE, t)
     elif st.mode == Mode.RELEASE and t - st.mode_start >= s.release_time_s - TIME_TOLERANCE_S:
-        st.target, st.meeting_time, st.held_cap = None, None, None
+        st.target, st.meeting_time, st.held_spheres = None, None, None
         if strategy.after_release == Mode.IDLE:
             st.target_plan = None
         SetMode(st, strategy.after_release, t)  # RETREAT backs out along the approach, then home

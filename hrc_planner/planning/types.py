@@ -198,6 +198,7 @@ class PlannerState:
 
     mode: Mode = Mode.IDLE
     evading: bool = False  # the operator is closer than d_stop: task paused, arm evades
+    evade_since: float = 0.0  # when the current evasion began [s]
     target: Optional[int] = None
     mode_start: float = 0.0
     reference: Optional[TimedTrajectory] = None
@@ -227,9 +228,10 @@ class PlannerState:
     safety: Optional[SafetyDecision] = None
     reselect: bool = False  # RETREAT may switch straight to a new target
     lag_since: Optional[float] = None  # since when the plan has lagged its reference [s]
-    # The carried mushroom's cap: (its centre in the grasp frame [3], its radius [m]), measured
-    # when its stipe came off; the carry's paths keep it clear of the scene.
-    held_cap: Optional[tuple] = None
+    # The carried mushroom as spheres in the grasp frame ((centre [3], radius [m]), ...: its cap
+    # and its stipe), measured when its stipe came off; the carry's paths and the certification
+    # gate keep it clear of the scene.
+    held_spheres: Optional[tuple] = None
     lower_to: Optional[np.ndarray] = None  # LOWER's end: the release pose in the crate [n]
     exit_via: Optional[np.ndarray] = None  # leave the crate straight up to here first [n]
     # A target given up with the pads on its stipe: the jaws open first, the arm holds until then [s].

@@ -58,6 +58,32 @@ HELD_REFINEMENTS = 2
 QUALITY_SECONDS = 1.0
 
 
+def HeldSpheres(model: PlanningModel, geometries, cap: np.ndarray, q: np.ndarray,
+                X_WGrasp: Optional[RigidTransform] = None) -> tuple:  # fmt: skip
+    """A held mushroom as spheres fixed in the grasp frame, ((centre [3], radius [m]), ...).
+
+    Its cap (`cap`: centre [3] and radius in world, measured with the arm at `q`), and its stipe:
+    the planning scene's cylinder among `geometries` where it grew, expressed in the grasp frame
+    it was gripped in (`X_WGrasp`), moved by the cap's slip in the hand since: spheres of the
+    stipe's radius a radius apart from its base, beyond the pads, up to under the cap. Without
+    `X_WGrasp` or a cylinder, the cap alone."""
+    cap = np.asarray(cap, dtype=float)
+    p_cap = model.X_WG(q).inverse().multiply(cap[:3])
+    spheres = [(p_cap, float(cap[3]))]
+    stipe = model.StipeAxis(geometries) if X_WGrasp is not None else None
+    if stipe is None:
+        return tuple(spheres)
+    top, base, radius = stipe  # the stipe's top is the cap's centre
+    X_GW = X_WGrasp.inverse()
+    base_G = X_GW.multiply(base) + (p_cap - X_GW.multiply(top))
+    length = float(np.linalg.norm(base_G - p_cap))
+    for s_k in np.arange(length, 0.0, -max(radius, 1e-3)):
+        p = p_cap + (base_G - p_cap) * (s_k / max(length, 1e-9))
+        if s_k + radius > cap[3]:  # not inside the cap's sphere
+            spheres.append((p, radius))
+    return tuple(spheres)
+
+
 def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingConfig, TimingConfig]:
     """The TOPP-RA configs of the free-space phases and of the slow stretches at a stipe.
 
@@ -176,20 +202,19 @@ class Waypoints:
         """The planning-model bodies of the given mushroom ids."""
         return _Union(self.mushroom_bodies, mushrooms)
 
-    def _CapClear(self, held_cap, ignore_geometries, margin: float) -> Callable[[np.ndarray], bool]:
-        """q -> whether the carried cap (`held_cap` = (its centre in the grasp frame [3], its
-        radius [m])) keeps `margin` from the scene."""
-        p_G, radius = np.asarray(held_cap[0], dtype=float), float(held_cap[1])
-        need = radius + margin
+    def _HeldClear(self, held_spheres, ignore_geometries, margin: float) -> Callable[[np.ndarray], bool]:
+        """q -> whether the carried mushroom (`held_spheres`: (centre in the grasp frame [3],
+        radius [m]) pairs) keeps `margin` from the scene."""
+        spheres = [(np.asarray(p, dtype=float), float(r)) for p, r in held_spheres]
+        reach = margin + 0.01 + max(r for _, r in spheres)
 
         def clear(q: np.ndarray) -> bool:
-            d = self.model.PointClearance(q, p_G, ignore_geometries=ignore_geometries, max_distance=need + 0.01)
-            return d >= need
+            return self.model.PointsClearance(q, spheres, ignore_geometries=ignore_geometries, max_distance=reach) >= margin
 
         return clear
 
     def Path(self, q_a, q_b, *, fingers: float, removed=(), held=None, between=None, stats=None, via=(),
-             held_cap=None):  # fmt: skip
+             held_spheres=None):  # fmt: skip
         """A collision-free path [M, n] from q_a to q_b (planning/paths.py), or None.
 
         Args:
@@ -199,20 +224,20 @@ class Waypoints:
             stats: a `Diagnostics` whose path counters are updated.
             via: this query's via configurations [n] (a target's `stages_in`/`stages_out`;
                 None entries skipped).
-            held_cap: (centre in the grasp frame [3], radius [m]) of the carried mushroom's cap,
-                which the planning scene does not hold: kept the paths' padding from the scene
-                (from the scene itself when the path starts inside the padding). Where no path
-                keeps it clear (the cap still among its neighbours at the start) the path is
-                planned for the arm alone, as without it.
+            held_spheres: the carried mushroom ((centre in the grasp frame [3], radius [m]),
+                ...: its cap and stipe), which the planning scene holds where it grew, not in
+                the hand: kept the paths' padding from the scene (from the scene itself when
+                the path starts inside the padding). Where no path keeps it clear (still among
+                its neighbours at the start) the path is planned for the arm alone, as without it.
         """
         ignore = self.Bodies([*removed, held])
         between_fingers = self.Bodies([between])
         ignore_geometries = self.Geometries([*removed, held])
         tries = [None]
-        if held_cap is not None:
+        if held_spheres:
             padding = self.model.path_config.padding
-            tries = [self._CapClear(held_cap, ignore_geometries, padding), self._CapClear(held_cap, ignore_geometries, 0.0),
-                     None]  # fmt: skip
+            tries = [self._HeldClear(held_spheres, ignore_geometries, padding),
+                     self._HeldClear(held_spheres, ignore_geometries, 0.0), None]  # fmt: skip
         ms = 0.0
         for clear in tries:
             result = self.paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore, between_fingers=between_fingers,
@@ -230,7 +255,7 @@ class Waypoints:
             ms += result.ms
             if result.waypoints is not None:
                 break
-            _log.debug("path with the carried cap %s: %s", "kept clear" if clear is not None else "ignored", result.method)
+            _log.debug("path with the carried mushroom %s: %s", "kept clear" if clear is not None else "ignored", result.method)
         result.ms = ms
         if stats is not None:
             stats.path_queries += 1
