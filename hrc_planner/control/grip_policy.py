@@ -56,7 +56,7 @@ class GripPolicyConfig:
             (at 1.6, 10.7 N: 239 kPa, and 244 kPa in the closed loop), and still pulls every
             trial stipe off (so does 8 N; control/README.md).
         carry_acceleration: the hand's acceleration while carrying [m/s^2], which the grip is
-            sized for (the closed loop's carries, timed at 85 % of the joint speeds, reached
+            sized for (the closed loop's carries, timed at 85 % of the joint speeds when it was sized, reached
             6-13 m/s^2; the planner slows a carry to what its grip holds).
         cut_force_n: lateral force of the operator's knife on the stipe while cutting [N].
         torsion_radius: effective radius of the pad patch's torsional friction [m] (2/3 of the

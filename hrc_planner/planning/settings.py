@@ -40,8 +40,8 @@ class PlannerConfig:
         d_safe: robot-operator clearance kept at every knot time [m].
         d_stop: below this measured clearance the task pauses and the arm evades [m].
         static_margin: clearance from shelf, bags, crates and mushrooms [m].
-        velocity_scale, acceleration_scale: fractions of the joint limits used by the QP (the
-            time parameterisation uses 0.85 and 0.6 of these).
+        velocity_scale, acceleration_scale: fractions of the joint limits used by the QP and
+            by the free-space time parameterisation (at the stipe it uses 0.25 and 0.6 of these).
         timing_backend: TOPP-RA backend, "toppra" (package) or "drake".
         pregrasp_distance: approach stand-off along the grasp approach axis [m].
         lift_distance: pull-out distance along the stipe axis after gripping [m].

@@ -87,12 +87,16 @@ def HeldSpheres(model: PlanningModel, geometries, cap: np.ndarray, q: np.ndarray
 def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingConfig, TimingConfig]:
     """The TOPP-RA configs of the free-space phases and of the slow stretches at a stipe.
 
-    Free space at 85 % of the joint speeds and 90 % of their accelerations: the QP, which tracks
-    the reference at the full limits, keeps a margin to catch up after a slowed tick. At the
-    full limits the robot-operator clearance fell to 0.033 m once in 10 runs (below `d_stop`;
-    seed 3, 60 s) where at these it stayed above 0.11 m. The stretches at the stipe (the last part of
-    the straight approach, the break-away) at 25 % of the speeds, 60 % of the accelerations (a
-    pad that meets a stipe off its grasp point meets it slowly)."""
+    Free space at the joints' speed and acceleration limits (the Panda's own): the separation
+    monitor slows the progress near the operator and the certification gate checks each command,
+    so the reference need not. At 85 % of the speeds and 90 % of the accelerations (a margin for
+    the QP to catch up after a slowed tick) the robot cycle of `default` (60 s, reactive) was
+    5.25 / 4.74 / 5.70 s on seeds 4 / 12 / 14, at the limits 4.98 / 4.63 / 5.26 s, with the
+    clearance to the operator unchanged (0.18 / 0.17-0.29 / 0.18 m; seed 3: 0.11 m, where an
+    earlier planner without the gate's present checks came to 0.033 m at the limits). The
+    stretches at the stipe (the last part of the straight approach, the break-away) at 25 % of
+    the speeds, 60 % of the accelerations (a pad that meets a stipe off its grasp point meets it
+    slowly)."""
     s = settings
 
     def timing(velocity_fraction: float, acceleration_fraction: float) -> TimingConfig:
@@ -103,7 +107,7 @@ def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingCo
             backend=s.timing_backend, grid_points=60,
         )  # fmt: skip
 
-    return timing(0.85, 0.9), timing(0.25, 0.6)
+    return timing(1.0, 1.0), timing(0.25, 0.6)
 
 
 def WithinHandAcceleration(waypoints: np.ndarray, reference: TimedTrajectory, timing: TimingConfig,
