@@ -525,3 +525,20 @@ def test_a_carried_cap_is_kept_clear_of_the_scene(board_model):
             break
     assert inside is not None
     assert wp.Path(inside, Q_B, fingers=0.0, held_spheres=[cap]) is not None
+
+
+def test_a_query_that_ignores_bodies_restores_the_checkers_filters(board_model):
+    """`Ignoring` leaves bodies out of the checks for one query only: afterwards the checker's
+    filter matrix is what it was (the binding hands out the checker's own matrix, so a saved
+    reference would have changed along with it), and the board blocks the straight edge again."""
+    from pydrake.multibody.tree import BodyIndex
+
+    contact = board_model.contact
+    cc = contact.checker
+    before = np.array(cc.GetFilteredCollisionMatrix(), copy=True)
+    board = next(b for b in range(cc.plant().num_bodies()) if cc.plant().get_body(BodyIndex(b)).name() == "board")
+    assert not contact.EdgeFree(Q_A, Q_B, 0.04)
+    with contact.Ignoring([board], [board]):
+        assert contact.EdgeFree(Q_A, Q_B, 0.04)  # the board left out
+    np.testing.assert_array_equal(cc.GetFilteredCollisionMatrix(), before)
+    assert not contact.EdgeFree(Q_A, Q_B, 0.04)

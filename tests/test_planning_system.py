@@ -555,3 +555,39 @@ def test_a_held_mushroom_is_its_cap_and_its_stipe_out_to_the_base():
     d = model.PointsClearance(q, spheres[-1:], max_distance=0.2)
     assert -2 * radius - 1e-6 <= d <= -radius + 0.003
     assert model.PointsClearance(q, spheres, ignore_geometries=frozenset(geometries), max_distance=0.2) > 0.0
+
+
+def test_the_gate_lets_the_stipe_between_the_pads_only_on_the_straight_approach():
+    """On the straight approach the target's stipe comes between the open pads (certified); a
+    motion that has left that line by more than ON_THE_LINE_M and drives a pad into the stipe is
+    refused like any static contact, as is a pad that already touches it and goes deeper."""
+    from types import SimpleNamespace
+
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from hrc_planner.planning import certify as CF
+    from hrc_planner.planning import waypoints as W
+    from hrc_planner.planning.types import Mode, Observation, PlannerState
+
+    model, spec = _OneMushroomModel(0.045)
+    geometries = model.BodyGeometries(spec.name)
+    wp = W.Waypoints(model, PlannerConfig(), Q_HOME, [geometries])
+    plan, _ = wp.ForMushroom(0, [GraspCandidate(spec.X_WG(0.62), 0.024, 1.0, 0)], Q_HOME)
+    core = SimpleNamespace(settings=PlannerConfig(), model=model, waypoints=wp)
+    fingers = 0.5 * plan.opening
+    obs = Observation(time=0.0, q=plan.descend[0], fingers=np.array([fingers, fingers]))
+    st = PlannerState(mode=Mode.DESCEND, target=0, target_plan=plan)
+    on_line = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.column_stack([plan.descend[0], plan.descend[-1]]))
+    assert CF.OnTheLine(model, plan, [on_line.value(t)[:, 0] for t in np.linspace(0, 1, 11)])
+    assert CF.Certify(core, st, obs, on_line, 0.0, 1.0, meeting=False).certified
+    # The same descent with the hand shifted along the jaws' closing axis: a pad into the stipe.
+    X_off = RigidTransform(plan.X_WG.rotation(), plan.X_WG.translation() + 0.012 * plan.X_WG.rotation().col(1))
+    q_off, ok = model.SolveIK(X_off, plan.descend[-1], ignore_geometries=frozenset(geometries))
+    assert ok
+    pads = {(a, b): d for (a, b), d in model.DistancesTo(q_off, geometries, fingers=fingers).items()}
+    assert min(pads.values()) < 0.0  # a pad in the stipe there
+    off_line = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.column_stack([plan.descend[0], q_off]))
+    samples = [off_line.value(t)[:, 0] for t in np.linspace(0, 1, 11)]
+    assert not CF.OnTheLine(model, plan, samples)
+    verdict = CF.Certify(core, st, obs, off_line, 0.0, 1.0, meeting=False)
+    assert not verdict.certified and verdict.reason == "static"

@@ -2,7 +2,8 @@
 
 Before a tick's command is sent, the motion it commands until the next tick plus the braking
 that would follow is checked: edge by edge against the static scene (no contact, Drake's
-collision checker at zero padding; on a carry the mushroom in the hand too, as its spheres),
+collision checker at zero padding; on a carry the mushroom in the hand too, as its spheres; the
+target's stipe may come between the open pads only on the straight approach),
 and sample by sample against the operator's capsules
 predicted for each time, inflated by the human's position uncertainty and by the prediction's
 spread at that time. A motion is certified when it touches nothing static (or, where the arm
@@ -32,6 +33,11 @@ SAMPLE_S = 0.02  # spacing of the certified samples [s]
 EVASION_GAIN_M = 0.002  # an evasion is certified when it keeps this much more margin than braking [m]
 HELD_MODES = (Mode.DETACH, Mode.CARRY, Mode.LOWER, Mode.RELEASE)  # the target moves with the hand
 AT_GRASP_MODES = (Mode.DESCEND, Mode.GRIP)  # the target's stipe between the pads
+# How far the grasp frame may be off the straight approach for the target's stipe to count as
+# between the pads [m]: the open jaws leave 6 mm either side of it. Farther off (a plan that left
+# the line), a pad meets the stipe as anything else, and the gate refuses it (seed 12 of
+# `default`, reactive: 5-12 mm off, a pad struck the stipe at 161 N).
+ON_THE_LINE_M = 0.004
 
 
 def BrakingTime(v: np.ndarray, a_max: np.ndarray, floor: float = 0.15) -> float:
@@ -75,6 +81,23 @@ def _NoDeeper(model, wp, q: np.ndarray, ignore) -> bool:
     return bool(d[0] < 0.0 and d.min() >= d[0] - 1e-4)
 
 
+def OnTheLine(model, plan, q: np.ndarray, tolerance: float = ON_THE_LINE_M) -> bool:
+    """Whether the grasp frame stays within `tolerance` of the target's straight approach (the
+    segment from the pre-grasp to the grasp, as the IK placed them) at every configuration of `q`
+    [T, n]: only there are the open pads either side of the stipe, which may then come between
+    them."""
+    if plan is None:
+        return False
+    a, b = model.X_WG(plan.descend[0]).translation(), model.X_WG(plan.descend[-1]).translation()
+    u = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+    for qk in q:
+        g = model.X_WG(qk).translation() - a
+        along = float(np.clip(np.dot(g, u), 0.0, np.linalg.norm(b - a)))
+        if np.linalg.norm(g - along * u) > tolerance:
+            return False
+    return True
+
+
 def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: float, *, meeting: bool) -> Verdict:
     """Checks `trajectory` over [t, t + window] (module docstring)."""
     s, model = core.settings, core.model
@@ -83,7 +106,7 @@ def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: fl
     fingers = float(np.clip(np.mean(obs.fingers), 0.0, 0.04)) if len(obs.fingers) else 0.04
     wp = core.waypoints
     held = st.target if st.mode in HELD_MODES else None
-    between = st.target if st.mode in AT_GRASP_MODES else None
+    between = st.target if st.mode in AT_GRASP_MODES and OnTheLine(model, st.target_plan, q) else None
     with model.contact.Ignoring(wp.Bodies([*st.removed, held]), wp.Bodies([between])):
         static_free = model.contact.PolylineFree(q, fingers)
     if not static_free and not _NoDeeper(model, wp, q, [*st.removed, held, between]):

@@ -105,7 +105,9 @@ class StaticChecker:
             yield
             return
         cc = self.checker
-        saved = cc.GetFilteredCollisionMatrix()
+        # A copy: the binding returns the checker's own matrix, which the changes below would
+        # change too (then nothing was ever restored).
+        saved = np.array(cc.GetFilteredCollisionMatrix(), copy=True)
         try:
             for b in bodies:
                 for r in self.robot_bodies:
