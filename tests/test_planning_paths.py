@@ -540,5 +540,34 @@ def test_a_query_that_ignores_bodies_restores_the_checkers_filters(board_model):
     assert not contact.EdgeFree(Q_A, Q_B, 0.04)
     with contact.Ignoring([board], [board]):
         assert contact.EdgeFree(Q_A, Q_B, 0.04)  # the board left out
+        with contact.Ignoring():  # a nested block keeps what the outer one leaves out
+            assert contact.EdgeFree(Q_A, Q_B, 0.04)
     np.testing.assert_array_equal(cc.GetFilteredCollisionMatrix(), before)
     assert not contact.EdgeFree(Q_A, Q_B, 0.04)
+    with contact.Ignoring([], [board]):  # out of the fingers' checks only: the hand still hits it
+        assert not contact.EdgeFree(Q_A, Q_B, 0.04)
+    for _ in range(2 * contact.VARIANTS):  # sets that come and go, past the kept clones
+        with contact.Ignoring([board]):
+            assert contact.EdgeFree(Q_A, Q_B, 0.04)
+        with contact.Ignoring([], [board]):
+            assert not contact.EdgeFree(Q_A, Q_B, 0.04)
+        assert not contact.EdgeFree(Q_A, Q_B, 0.04)
+    np.testing.assert_array_equal(cc.GetFilteredCollisionMatrix(), before)
+
+
+def test_a_query_that_ignores_bodies_keeps_the_checkers_padding(board_model):
+    """The clone that leaves bodies out pads like the checker it stands for (the planning
+    checker pads, the contact checker does not): a configuration just inside the padding of the
+    board is blocked for one and free for the other, with or without an unrelated body left out."""
+    m = board_model
+    lo, hi = 0.0, 0.5  # Q_A is clear of the board, the middle of the sweep inside it
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        d = m.MinDistance(Q_A + mid * (Q_B - Q_A), max_distance=0.05)
+        lo, hi = (mid, hi) if d > 0.5 * m.path_config.padding else (lo, mid)
+    q = Q_A + lo * (Q_B - Q_A)
+    assert 0.0 < m.MinDistance(q, max_distance=0.05) < m.path_config.padding
+    for ignore in ([], [0]):  # nothing, or the world body (no geometry here) left out
+        with m.static.Ignoring(ignore), m.contact.Ignoring(ignore):
+            assert not m.static.ConfigFree(q, 0.04)
+            assert m.contact.ConfigFree(q, 0.04)

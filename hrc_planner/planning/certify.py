@@ -72,12 +72,11 @@ class Verdict:
     min_operator_m: float = np.inf  # smallest predicted clearance over the window [m]
 
 
-def _NoDeeper(model, wp, q: np.ndarray, ignore) -> bool:
-    """Where the arm already touches the static scene (a tracking error), a motion that never goes
-    deeper than it is now (SceneGraph's signed distances at the samples) is the way out, and
-    passes; one that starts free and touches, or goes deeper, does not."""
-    geometries = wp.Geometries(ignore)
-    d = np.array([model.MinDistance(qk, ignore_geometries=geometries, max_distance=0.02) for qk in q])
+def _NoDeeper(d: np.ndarray) -> bool:
+    """Signed distances [T] to the static scene along a motion: where the arm (or what it holds)
+    already touches at the first sample (a tracking error), a motion that never goes deeper than
+    it is now is the way out, and passes; one that starts free and touches, or goes deeper, does
+    not."""
     return bool(d[0] < 0.0 and d.min() >= d[0] - 1e-4)
 
 
@@ -109,8 +108,10 @@ def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: fl
     between = st.target if st.mode in AT_GRASP_MODES and OnTheLine(model, st.target_plan, q) else None
     with model.contact.Ignoring(wp.Bodies([*st.removed, held]), wp.Bodies([between])):
         static_free = model.contact.PolylineFree(q, fingers)
-    if not static_free and not _NoDeeper(model, wp, q, [*st.removed, held, between]):
-        return Verdict(False, "static")
+    if not static_free:
+        geometries = wp.Geometries([*st.removed, held, between])
+        if not _NoDeeper(np.array([model.MinDistance(qk, ignore_geometries=geometries, max_distance=0.02) for qk in q])):
+            return Verdict(False, "static")
     if st.mode == Mode.CARRY and held is not None and st.held_spheres:
         # The carried mushroom, which the scene holds where it grew, not in the hand: no
         # contact, or, touching already, no deeper.
@@ -118,7 +119,7 @@ def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: fl
         reach = 0.01 + max(r for _, r in st.held_spheres)
         d = np.array([model.PointsClearance(qk, st.held_spheres, ignore_geometries=geometries, max_distance=reach)
                       for qk in q])  # fmt: skip
-        if d.min() < 0.0 and not (d[0] < 0.0 and d.min() >= d[0] - 1e-4):
+        if d.min() < 0.0 and not _NoDeeper(d):
             return Verdict(False, "static")
     pred = st.prediction
     if pred is None:

@@ -14,14 +14,15 @@ pair edge-checked; where the spline leaves free space the polyline is densified 
 again.
 
 Geometries that leave the scene (a picked mushroom) and the target between the pads are given
-to each query as bodies to ignore; the checker's filters are restored after every query, so no
-query changes what the next one sees.
+to each query as bodies to ignore, checked by a clone of the checker that filters them (the
+checker's own filters never change), so no query changes what the next one sees.
 """
 
 from __future__ import annotations
 
 import contextlib
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Callable, Iterable, Optional, Sequence
 
@@ -73,12 +74,21 @@ class PathResult:
 class StaticChecker:
     """Configuration and edge checks of the arm against the static scene.
 
+    Bodies a query leaves out (`Ignoring`) are left out by a clone of the checker whose filters
+    hold them, not by changing the checker's own filters: a filter change costs Drake a few
+    milliseconds per body pair, and each planner tick asks for several such sets (the picked
+    mushrooms; the target out of the fingers' checks or out of every check). The last
+    `VARIANTS` sets are kept, each in its own clone, so a set that comes back costs nothing.
+
     Args:
-        checker: Drake's SceneGraphCollisionChecker over the planning model's RobotDiagram.
+        checker: Drake's SceneGraphCollisionChecker over the planning model's RobotDiagram (its
+            filters are never changed here).
         q_indices: [n] the arm joints' positions in the plant's position vector.
         finger_indices: the finger joints' positions (set from the `fingers` argument).
         finger_bodies: the finger bodies (the target is ignored against these only).
     """
+
+    VARIANTS = 4
 
     def __init__(self, checker, q_indices: np.ndarray, finger_indices: Sequence[int], finger_bodies: Sequence):
         self.checker = checker
@@ -89,6 +99,11 @@ class StaticChecker:
         self.robot_bodies = [b for b in range(plant.num_bodies()) if checker.IsPartOfRobot(BodyIndex(b))]
         self.q_full = plant.GetPositions(plant.CreateDefaultContext()).copy()
         self._held: Optional[Callable[[np.ndarray], bool]] = None
+        # A copy: the binding returns the checker's own matrix.
+        self._filters = np.array(checker.GetFilteredCollisionMatrix(), copy=True)
+        self._active = checker  # the checker the checks use: this one or a variant
+        self._ignored: tuple[frozenset, frozenset] = (frozenset(), frozenset())
+        self._variants: OrderedDict = OrderedDict()  # (bodies, between) -> a clone, oldest first
 
     def Full(self, q_arm: np.ndarray, fingers: float) -> np.ndarray:
         q = self.q_full.copy()
@@ -96,28 +111,45 @@ class StaticChecker:
         q[self.finger_indices] = fingers
         return q
 
+    def FiltersWith(self, bodies: Iterable = (), between_fingers: Iterable = ()) -> np.ndarray:
+        """The checker's filter matrix with `bodies` filtered against every robot body and
+        `between_fingers` against the fingers (pairs the checker never checks stay as they are)."""
+        m = self._filters.copy()
+        for rows, cols in ((self.robot_bodies, bodies), (self.finger_bodies, between_fingers)):
+            for r in rows:
+                for b in cols:
+                    if m[r, b] == 0:
+                        m[r, b] = m[b, r] = 1
+        return m
+
+    def _Variant(self, key: tuple[frozenset, frozenset]):
+        if key in self._variants:
+            self._variants.move_to_end(key)
+            return self._variants[key]
+        if len(self._variants) < self.VARIANTS:
+            variant = self.checker.Clone()
+        else:
+            _, variant = self._variants.popitem(last=False)
+        variant.SetCollisionFilterMatrix(self.FiltersWith(*key))
+        self._variants[key] = variant
+        return variant
+
     @contextlib.contextmanager
     def Ignoring(self, bodies: Iterable = (), between_fingers: Iterable = ()):
         """Leaves `bodies` out of every check (a picked mushroom), and `between_fingers` out of
-        the checks against the fingers only (the target's stipe between the pads)."""
-        bodies, between = [BodyIndex(int(b)) for b in bodies], [BodyIndex(int(b)) for b in between_fingers]
-        if not bodies and not between:
-            yield
-            return
-        cc = self.checker
-        # A copy: the binding returns the checker's own matrix, which the changes below would
-        # change too (then nothing was ever restored).
-        saved = np.array(cc.GetFilteredCollisionMatrix(), copy=True)
+        the checks against the fingers only (the target's stipe between the pads), for the
+        checks inside the block; nested blocks add to what the outer one leaves out."""
+        bodies = frozenset(int(b) for b in bodies) | self._ignored[0]
+        between = frozenset(int(b) for b in between_fingers) | self._ignored[1]
+        saved = self._active, self._ignored
+        key = (bodies, between)
         try:
-            for b in bodies:
-                for r in self.robot_bodies:
-                    cc.SetCollisionFilteredBetween(BodyIndex(r), b, True)
-            for b in between:
-                for f in self.finger_bodies:
-                    cc.SetCollisionFilteredBetween(BodyIndex(int(f)), b, True)
+            if key != self._ignored:
+                self._active = self._Variant(key) if (bodies or between) else self.checker
+                self._ignored = key
             yield
         finally:
-            cc.SetCollisionFilterMatrix(saved)
+            self._active, self._ignored = saved
 
     @contextlib.contextmanager
     def Holding(self, clear: Optional[Callable[[np.ndarray], bool]]):
@@ -134,10 +166,10 @@ class StaticChecker:
         return self._held is None or all(self._held(q) for q in configurations)
 
     def ConfigFree(self, q_arm, fingers: float) -> bool:
-        return bool(self.checker.CheckConfigCollisionFree(self.Full(q_arm, fingers))) and self._HeldClear([q_arm])
+        return bool(self._active.CheckConfigCollisionFree(self.Full(q_arm, fingers))) and self._HeldClear([q_arm])
 
     def EdgeFree(self, q_a, q_b, fingers: float) -> bool:
-        if not self.checker.CheckEdgeCollisionFree(self.Full(q_a, fingers), self.Full(q_b, fingers)):
+        if not self._active.CheckEdgeCollisionFree(self.Full(q_a, fingers), self.Full(q_b, fingers)):
             return False
         if self._held is None:
             return True
@@ -148,7 +180,7 @@ class StaticChecker:
         checks would test (each edge at the edge step, ends included), in one batched call."""
         waypoints = np.atleast_2d(np.asarray(waypoints, float))
         points = Densify(waypoints, self.checker.edge_step_size()) if len(waypoints) > 1 else waypoints
-        free = self.checker.CheckConfigsCollisionFree([self.Full(q, fingers) for q in points], Parallelism(1))
+        free = self._active.CheckConfigsCollisionFree([self.Full(q, fingers) for q in points], Parallelism(1))
         return bool(all(free)) and self._HeldClear(points)
 
     def SplineFree(self, waypoints: np.ndarray, fingers: float) -> bool:
