@@ -434,6 +434,64 @@ def test_a_mushroom_without_a_plan_is_tried_again_once_a_neighbour_leaves_the_sh
     assert m == 0 and plan is not None and core.waypoints.asked == [0, 3, 0]
 
 
+def test_a_target_given_up_is_tried_again_after_a_wait_and_at_most_max_attempts_times():
+    """A stalled approach gives the target up for `retry_after_s`, not for good: the operator or
+    the arm that blocked it moves on. After `max_attempts` give-ups it stays given up, and one
+    given up as unplannable waits for the scene to change, not for the clock."""
+    from hrc_planner.planning.strategies import Retry
+
+    s = PlannerConfig(stall_timeout_s=2.5, retry_after_s=6.0, max_attempts=2)
+    core = FakeCore(s, Chooses(0, Waypoint()))
+    st = PlannerState()
+    q = Q_HOME.copy()
+    StepTask(core, st, Obs(0.0, q, [ON_BAG]), q)
+    StepTask(core, st, Obs(2.6, q, [ON_BAG]), q)  # stalled: given up at 2.6 s
+    assert st.mode == Mode.RETREAT and st.failed == {0} and st.attempts == {0: 1}
+    assert st.retry_at[0] == pytest.approx(2.6 + 6.0)
+    Retry(st, 8.5, s.max_attempts)
+    assert st.failed == {0}  # still waiting
+    Retry(st, 8.6, s.max_attempts)
+    assert st.failed == frozenset()  # tried again
+    st = dataclasses.replace(st, mode=Mode.APPROACH, target=0, target_plan=Waypoint(), reference=None,
+                             last_progress=10.0)  # fmt: skip
+    StepTask(core, st, Obs(12.6, q, [ON_BAG]), q)  # stalled again: the second and last try
+    assert st.failed == {0} and st.attempts == {0: 2}
+    Retry(st, 100.0, s.max_attempts)
+    assert st.failed == {0}  # for good
+    st = PlannerState(failed=frozenset({1}), unplannable=frozenset({1}), retry_at={1: 0.0})
+    Retry(st, 100.0, s.max_attempts)
+    assert st.failed == {1}  # unplannable: Rescan's to take back
+
+
+def test_a_static_stop_off_the_path_plans_the_phase_again_from_the_arm():
+    """An arm pushed off its approach path whose way back the gate refuses: the reference is
+    dropped and the next task step plans the path from where the arm is. A path just planned
+    from there is kept (re-planning it would give the same), and so is a straight line at the
+    grasp, which has no other way."""
+    from hrc_planner.planning.task import Reroute
+
+    core = FakeCore(PlannerConfig(), Chooses(0, Waypoint()))
+    q_off = np.full(N, 0.1)  # pushed off, partway
+    st = PlannerState(mode=Mode.APPROACH, target=0, target_plan=Waypoint(), reference=Line([Q_HOME, Waypoint().q_pre]),
+                      tau=0.4)  # fmt: skip
+    Reroute(st, q_off)
+    assert st.reference is None and st.tau == 0.0
+    StepTask(core, st, Obs(1.0, q_off, [ON_BAG]), q_off)
+    np.testing.assert_allclose(core.waypoints.paths[-1][0], q_off)  # planned from the arm
+    assert st.reference is not None and st.mode == Mode.APPROACH
+    fresh = st.reference
+    Reroute(st, q_off)
+    assert st.reference is fresh  # planned from here already
+    st = PlannerState(mode=Mode.DESCEND, target=0, target_plan=Waypoint(), reference=Line(Waypoint().descend), tau=0.05)
+    Reroute(st, q_off)
+    assert st.reference is not None  # at the grasp: the straight line stays
+
+
+def test_settings_reject_a_max_attempts_below_one():
+    with pytest.raises(ValueError, match="planner.max_attempts"):
+        PlannerConfig(max_attempts=0).validate()
+
+
 def test_a_timed_phase_ends_on_the_tick_its_time_is_up_despite_rounding():
     assert 0.7 - 0.4 < 0.3  # in floating point
     core = FakeCore(PlannerConfig(grip_time_s=0.3, release_time_s=0.3), Chooses(0, Waypoint()))

@@ -33,8 +33,8 @@ from hrc_planner.planning.planning_model import PlanningModel
 from hrc_planner.planning.rendezvous import MeetingRate
 from hrc_planner.planning.safety import SeparationMonitor
 from hrc_planner.planning.settings import PlannerConfig
-from hrc_planner.planning.strategies import MakeStrategy, OperatorIntent, Rescan
-from hrc_planner.planning.task import PhaseReference, StepEvading, StepTask
+from hrc_planner.planning.strategies import MakeStrategy, OperatorIntent, Rescan, Retry
+from hrc_planner.planning.task import PhaseReference, Reroute, StepEvading, StepTask
 from hrc_planner.planning.types import ON_ITS_BAG, Mode, MushroomStatus, Observation, Plan, PlannerState
 from hrc_planner.planning.waypoints import HeldSpheres, Waypoints
 from hrc_planner.robot import PANDA_TCP_FRAME
@@ -314,6 +314,7 @@ class PlannerCore:
         else:
             StepTask(self, st, obs, q_cmd)
         Rescan(st, frozenset(m for m, x in enumerate(obs.status) if x not in ON_ITS_BAG), obs.caps)
+        Retry(st, t, s.max_attempts)
         meeting = self.strategy.IsMeeting(st.mode)
         if meeting and operator is not None:
             offsets = self.view.MarginOffsets(np.shape(operator.radius)[-1], True, s.d_safe, s.hand_allowance)
@@ -347,6 +348,8 @@ class PlannerCore:
         if result.status.startswith("solver") or result.status == "nan_state":
             return self._Hold(st, t, q_cmd, v_cmd, result.status, solve_ms)
         if not verdict.certified:
+            if verdict.reason == "static":
+                Reroute(st, q_cmd)
             return self._ProtectiveStop(st, t, q_cmd, v_cmd, verdict.reason, solve_ms)
         st.diagnostics.certified = True
         st.trajectory = candidate

@@ -11,7 +11,8 @@ tracks a time-parameterised reference r(t) while keeping, at every knot time, th
 collision spheres at least `d_safe` from the operator capsules *predicted for that same time*,
 and the robot's collision geometry `static_margin` from the shelf, bags, crate and itself
 (SceneGraph closest points of a planning model). Distances are linearised about `qbar`, the
-previous plan (warm start), and the program is solved by OSQP through MathematicalProgram.
+previous plan (warm start), and the program is solved by Clarabel (interior point; OSQP by
+`MpcConfig.solver`) through MathematicalProgram.
 The operator rows have slack (the QP finds the nearest safe command; a plan whose slack is not
 ~0 is reported as "separation_violated"); the static rows are hard (`static_hard`), so a plan
 that cannot keep the static margin is an infeasible solve and the caller brakes.
@@ -24,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
-from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
 
 from hrc_planner.planning.robot_model import SphereCapsuleDistances, SphereKinematics
 
@@ -52,6 +53,9 @@ class MpcConfig:
     # The static-scene rows are hard (no slack): a plan that cannot keep the margin is no plan.
     # The operator rows keep their slack, so the QP finds the nearest safe command.
     static_hard: bool = True
+    # "osqp" (ADMM: fast where it converges in few iterations) or "clarabel" (interior point:
+    # a near-constant iteration count, also where the operator rows need slack).
+    solver: str = "clarabel"
 
     def __post_init__(self):
         for name in ("q_lower", "q_upper", "v_max", "a_max"):
@@ -62,6 +66,8 @@ class MpcConfig:
             raise ValueError("MpcConfig.dt must be > 0")
         if np.any(self.v_max <= 0) or np.any(self.a_max <= 0):
             raise ValueError("MpcConfig.v_max and a_max must be > 0")
+        if self.solver not in ("osqp", "clarabel"):
+            raise ValueError(f"MpcConfig.solver must be 'osqp' or 'clarabel', got {self.solver!r}")
 
 
 @dataclass
@@ -218,12 +224,19 @@ def SolveMpc(
             )
 
     prog.SetInitialGuess(q, np.clip(problem.q_guess[1:], config.q_lower, config.q_upper))
-    solver = OsqpSolver()
     options = SolverOptions()
-    options.SetOption(solver.solver_id(), "eps_abs", 1e-4)
-    options.SetOption(solver.solver_id(), "eps_rel", 1e-4)
-    options.SetOption(solver.solver_id(), "max_iter", 4000)
-    options.SetOption(solver.solver_id(), "polishing", 1)
+    if config.solver == "clarabel":
+        solver = ClarabelSolver()
+        options.SetOption(solver.solver_id(), "tol_gap_abs", 1e-7)
+        options.SetOption(solver.solver_id(), "tol_gap_rel", 1e-7)
+        options.SetOption(solver.solver_id(), "tol_feas", 1e-7)
+        options.SetOption(solver.solver_id(), "max_iter", 100)
+    else:
+        solver = OsqpSolver()
+        options.SetOption(solver.solver_id(), "eps_abs", 1e-4)
+        options.SetOption(solver.solver_id(), "eps_rel", 1e-4)
+        options.SetOption(solver.solver_id(), "max_iter", 4000)
+        options.SetOption(solver.solver_id(), "polishing", 1)
     result = solver.Solve(prog, None, options)
     solve_ms = 1e3 * (time.perf_counter() - start)
     if not result.is_success():

@@ -50,6 +50,9 @@ class PlannerConfig:
         release_time_s: time the gripper opens over the crate [s].
         stall_timeout_s: a target is given up when the plan stops progressing this long [s].
         relink_s: a reference the plan lags this long is re-timed from the arm [s].
+        retry_after_s: a target given up (blocked, a stand-off, an empty grip) is tried again
+            after this long, the operator and the arm having moved on [s].
+        max_attempts: a mushroom is given up for good after this many tries (>= 1).
         max_prediction_age_s: an unusable (NaN) prediction is replaced by the last valid one,
             widened, for at most this long; then the arm holds [s].
         operator_claim_radius: independent mode: mushrooms within this distance of a predicted
@@ -100,6 +103,8 @@ class PlannerConfig:
     release_time_s: float = 0.3
     stall_timeout_s: float = 2.5
     relink_s: float = 0.6
+    retry_after_s: float = 6.0
+    max_attempts: int = 3
     max_prediction_age_s: float = 0.5
     operator_claim_radius: float = 0.20
     operator_keepout: float = 0.0
@@ -145,13 +150,14 @@ class PlannerConfig:
         check(0 < self.acceleration_scale <= 1, "acceleration_scale", "in (0, 1]")
         check(self.timing_backend in TIMING_BACKENDS, "timing_backend", f"one of {TIMING_BACKENDS}")
         for name in ("pregrasp_distance", "lift_distance", "grip_force_n", "grip_time_s",
-                     "release_time_s", "stall_timeout_s", "relink_s", "co_grip_timeout_s",
+                     "release_time_s", "stall_timeout_s", "relink_s", "retry_after_s", "co_grip_timeout_s",
                      "co_picking_reach_radius", "co_picking_lead_s", "co_picking_retry_s", "handover_standoff", "handover_rest_tolerance",
                      "release_clearance"):  # fmt: skip
             check(getattr(self, name) > 0, name, "must be > 0")
         for name in ("max_prediction_age_s", "operator_claim_radius", "operator_keepout", "spread_sigmas",
                      "spread_window_s"):
             check(getattr(self, name) >= 0, name, "must be >= 0")
+        check(isinstance(self.max_attempts, int) and self.max_attempts >= 1, "max_attempts", "must be an integer >= 1")
         check(0.0 < self.intent_probability <= 1.0, "intent_probability", "must be in (0, 1]")
         check(0.0 < self.hand_allowance <= self.d_safe, "hand_allowance", "must be in (0, d_safe]")
         check(0.0 < self.meeting_min_rate <= 1.0, "meeting_min_rate", "must be in (0, 1]")

@@ -141,6 +141,16 @@ def Rescan(st: PlannerState, removed: frozenset, caps=None) -> None:
         st.ik_cache = {k: v for k, v in st.ik_cache.items() if not (v is None and k[0] in retry)}
 
 
+def Retry(st: PlannerState, t: float, max_attempts: int) -> None:
+    """Takes back into the choice the mushrooms given up (blocked, a stand-off at the grasp, an
+    empty grip) whose wait (`retry_at`) is over, unless they were tried `max_attempts` times; those
+    given up as unplannable wait for the scene to change instead (`Rescan`)."""
+    due = {m for m in st.failed - st.unplannable
+           if st.retry_at.get(m, np.inf) <= t and st.attempts.get(m, 0) < max_attempts}  # fmt: skip
+    if due:
+        st.failed = st.failed - due
+
+
 def OperatorTarget(st: PlannerState, intent_probability: float) -> Optional[int]:
     """The mushroom the operator is heading for: the intent's most likely target when it is
     confident enough and the hand is predicted to arrive there (a hand carried along by

@@ -30,6 +30,10 @@ TIME_TOLERANCE_S = 1e-6
 _MOVING = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT)
 # Phases with the jaws at a stipe still on its bag.
 _AT_GRASP = (Mode.DESCEND, Mode.GRIP, Mode.DETACH)
+# Free-space phases, whose paths the path layer plans (and plans again after a static stop).
+_FREE_SPACE = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT, Mode.IDLE)
+# A reference that starts this far from the commanded arm [rad] was not planned from there.
+REROUTE_FROM_RAD = 0.01
 
 
 def SetMode(st: PlannerState, mode: Mode, t: float) -> None:
@@ -90,6 +94,21 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     return None
 
 
+def Reroute(st: PlannerState, q_cmd: np.ndarray) -> None:
+    """After a command refused for the static scene in a free-space phase: the phase's path is
+    planned again from where the arm is (by the next task step).
+
+    The QP keeps to the planned path only through its reference: an arm pushed off it (an
+    operator predicted in its way) heads back in a straight joint-space line, which the gate
+    refuses where it crosses the scene, every tick the same, until the stall timeout gives the
+    target up (`default` seed 0: 0.55 rad off the pre-grasp, the way back through the target's
+    cap). A reference already planned from here is kept: not the way back is blocked then."""
+    if st.evading or st.reference is None or st.mode not in _FREE_SPACE:
+        return
+    if st.tau > 1e-9 or np.linalg.norm(st.reference.value(0.0) - q_cmd) > REROUTE_FROM_RAD:
+        st.reference, st.tau, st.lag_since = None, 0.0, None
+
+
 def GiveUp(st: PlannerState, t: float, s, target: Optional[int], failed: bool, keep_plan: bool = False) -> None:
     """Gives the target up and backs out (RETREAT); `s` the PlannerConfig."""
     # From APPROACH the arm is clear of the bags: it may head for another target at once.
@@ -99,8 +118,10 @@ def GiveUp(st: PlannerState, t: float, s, target: Optional[int], failed: bool, k
         # out along the pull-out and the approach (the target plan is kept for that).
         st.open_until = t + s.release_time_s
         keep_plan = True
-    if failed:
+    if failed and target is not None:
         st.failed = st.failed | {target}
+        st.attempts = {**st.attempts, target: st.attempts.get(target, 0) + 1}
+        st.retry_at = {**st.retry_at, target: t + s.retry_after_s}
     st.target, st.held_spheres = None, None
     if not keep_plan:
         st.target_plan = None

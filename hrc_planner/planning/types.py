@@ -212,9 +212,11 @@ class PlannerState:
     # mushrooms leave it (free space only grows), so they are tried again once a neighbour has
     # left (strategies.Rescan).
     unplannable: frozenset = frozenset()
-    # Co-picking: mushrooms no meeting could be planned for with the operator as predicted
-    # then, and until when they are left alone (the operator moves on) [id -> s].
+    # Until when mushrooms are left alone [id -> s]: given up (in `failed`, tried again then,
+    # see strategies.Retry), or, co-picking, no meeting could be planned with the operator as
+    # predicted then (the operator moves on).
     retry_at: dict = field(default_factory=dict)
+    attempts: dict = field(default_factory=dict)  # how often each mushroom was given up [id -> n]
     last_progress: float = 0.0  # time the reference progress last advanced [s]
     last_prediction: Optional[PredictedMotion] = None  # the newest valid prediction
     last_skeleton: Optional[SkeletonFrame] = None  # the operator's last observed frame
