@@ -316,8 +316,12 @@ def crate_model():
 
 
 def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile(crate_model):
+    """Into an empty crate, and into one with a mushroom in its middle (set down beside it, on the
+    floor: let go over it, it would roll off it), within 2 cm of the floor; into a crate whose
+    floor is covered, within 2 cm of the pile's top."""
     from pydrake.math import RotationMatrix
 
+    from hrc_planner.planning.crate import LYING_RADII
     from hrc_planner.sim.station import CrateInside
 
     model, crate = crate_model
@@ -330,36 +334,60 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
     q_above = core.q_drop
     p_G = model.X_WG(q_above).translation()
     held = np.array([*(p_G + [0.03, 0.0, -0.03]), 0.025])  # its cap beside and below the pads
-    for pile, top in ((None, None), (0.05, None), (0.05, 0.08)):
-        caps = [held]
-        status = [MushroomStatus.HELD_BY_ROBOT]
-        tops = np.zeros(0)
-        floor = lo[2]
-        if pile is not None:  # one already in the crate, its cap's top 5 cm above the floor
-            caps.append(np.array([crate.xyz[0], crate.xyz[1], lo[2] + pile - 0.02, 0.02]))
-            status.append(MushroomStatus.IN_CRATE)
-            floor = lo[2] + pile
-        if top is not None:  # ... and its stipe standing up to 8 cm, as measured
-            tops = np.array([held[2], lo[2] + top])
-            floor = lo[2] + top
-        obs = Observation(time=0.0, q=q_above, fingers=np.array([0.006, 0.006]), caps=np.array(caps),
-                          status=np.array(status), tops=tops)  # fmt: skip
+    r = 0.02
+    middle = [np.array([crate.xyz[0], crate.xyz[1], lo[2] + 0.05 - r, r])]  # its cap's top 5 cm up
+    covered = [np.array([x, y, lo[2] + 0.05 - r, r]) for x in np.arange(lo[0], hi[0] + 0.05, 0.05)
+               for y in np.arange(lo[1], hi[1] + 0.05, 0.05)]  # fmt: skip
+    for lying, floor in (([], lo[2]), (middle, lo[2]), (covered, lo[2] + 0.05)):
+        caps = np.array([held, *lying])
+        status = np.array([MushroomStatus.HELD_BY_ROBOT] + [MushroomStatus.IN_CRATE] * len(lying))
+        obs = Observation(time=0.0, q=q_above, fingers=np.array([0.006, 0.006]), caps=caps, status=status,
+                          tops=np.zeros(0))  # fmt: skip
         st = PlannerState(mode=Mode.CARRY, target=0)
         release = core.ReleasePose(st, obs, q_above)
         assert release is not None
         q_over, q_low = release
         p_over = model.X_WG(q_over).translation()
         np.testing.assert_allclose(p_over[2], p_G[2], atol=0.003)  # over the crate at the carry's height
-        np.testing.assert_allclose(model.X_WG(q_low).translation()[:2], p_over[:2], atol=0.003)  # then straight down
+        # Then straight down (each IK solution within its 2 mm position tolerance).
+        np.testing.assert_allclose(model.X_WG(q_low).translation()[:2], p_over[:2], atol=0.0045)
         p_low = model.X_WG(q_low).translation()
         drop = p_G[2] - p_low[2]
         lowest = held[2] - held[3] - drop
-        assert 0.0 <= lowest - floor <= 0.02, (pile, top, lowest - floor)
+        assert 0.0 <= lowest - floor <= 0.02, (len(lying), lowest - floor)
         # The carried mushroom's footprint (cap disc, pads, the stipe beyond) moved over the
-        # crate's inside, clear of its walls.
+        # crate's inside, clear of its walls, and, where it lands on the floor, of the others.
         cap_low = held[:2] + (p_low[:2] - p_G[:2])
-        for p in (cap_low - held[3], cap_low + held[3], p_low[:2], 2 * p_low[:2] - cap_low):
-            assert np.all(p >= lo[:2]) and np.all(p <= hi[:2])
+        outline = np.array([cap_low - held[3], cap_low + held[3], p_low[:2], 2 * p_low[:2] - cap_low])
+        assert np.all(outline >= lo[:2]) and np.all(outline <= hi[:2])
+        if floor == lo[2]:
+            for other in lying:
+                nearest = np.clip(other[:2], outline.min(axis=0), outline.max(axis=0))
+                assert np.linalg.norm(nearest - other[:2]) >= LYING_RADII * other[3]
+
+
+def test_release_spots_are_over_the_floor_where_it_is_free_else_over_the_lowest_pile():
+    """By hand: a 0.30 x 0.20 m crate, a 0.10 x 0.06 m footprint."""
+    from hrc_planner.planning.crate import LYING_RADII, ReleaseSpots
+
+    lo, hi = np.array([0.0, 0.0, 0.1]), np.array([0.3, 0.2, 0.3])
+    footprint = np.array([[1.0, 1.0], [1.1, 1.06]])  # far away, where the hand is now
+    (shift, floor), *_ = ReleaseSpots(footprint, lo, hi, np.zeros((0, 4)))
+    np.testing.assert_allclose(footprint.mean(axis=0) + shift, [0.15, 0.10])  # empty: the middle
+    assert floor == 0.1
+    one = np.array([[0.15, 0.10, 0.16, 0.02]])  # in the middle, its top 6 cm above the floor
+    spots = ReleaseSpots(footprint, lo, hi, one)
+    shift, floor = spots[0]
+    box = footprint + shift
+    assert floor == 0.1 and np.all(box >= lo[:2] - 1e-12) and np.all(box <= hi[:2] + 1e-12)
+    nearest = np.clip(one[0, :2], box.min(axis=0), box.max(axis=0))
+    assert np.linalg.norm(nearest - one[0, :2]) >= LYING_RADII * 0.02
+    assert spots[-1][1] == pytest.approx(0.16)  # the worst spot is on it
+    # Two piles that cover the floor between them: the lower one.
+    piles = np.array([[x, y, 0.18 if x < 0.15 else 0.14, 0.02] for x in np.arange(0.0, 0.31, 0.03)
+                      for y in np.arange(0.0, 0.21, 0.03)])  # fmt: skip
+    shift, floor = ReleaseSpots(footprint, lo, hi, piles)[0]
+    assert floor == pytest.approx(0.14) and np.all(footprint[:, 0] + shift[0] >= 0.15 - 1e-9)
 
 
 def test_static_linearization_gradients_match_finite_differences(board_model):

@@ -469,7 +469,7 @@ def test_on_the_straight_approach_the_static_margin_does_not_push_the_hand_sidew
     gradient = np.zeros(7)
     gradient[0] = -1.0  # joint 1 brings the arm closer to the board: 6 mm at q0, 2 mm at q1
 
-    def static(q, max_distance, ignore_geometries):
+    def static(q, max_distance, ignore_geometries, fingers=None):
         return np.array([0.006 + gradient @ (q - q0)]), gradient[None, :]
 
     monkeypatch.setattr(model, "StaticLinearization", static)

@@ -80,6 +80,12 @@ def _NoDeeper(d: np.ndarray) -> bool:
     return bool(d[0] < 0.0 and d.min() >= d[0] - 1e-4)
 
 
+def MeasuredFingers(obs) -> float:
+    """Each finger's measured position [m] (their mean, within the Panda's travel); open wide
+    when not measured."""
+    return float(np.clip(np.mean(obs.fingers), 0.0, 0.04)) if len(obs.fingers) else 0.04
+
+
 def OnTheLine(model, plan, q: np.ndarray, tolerance: float = ON_THE_LINE_M) -> bool:
     """Whether the grasp frame stays within `tolerance` of the target's straight approach (the
     segment from the pre-grasp to the grasp, as the IK placed them) at every configuration of `q`
@@ -102,7 +108,7 @@ def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: fl
     s, model = core.settings, core.model
     times = t + np.linspace(0.0, window, max(2, int(np.ceil(window / SAMPLE_S)) + 1))
     q = np.stack([trajectory.value(tk)[:, 0] for tk in times])
-    fingers = float(np.clip(np.mean(obs.fingers), 0.0, 0.04)) if len(obs.fingers) else 0.04
+    fingers = MeasuredFingers(obs)
     wp = core.waypoints
     held = st.target if st.mode in HELD_MODES else None
     between = st.target if st.mode in AT_GRASP_MODES and OnTheLine(model, st.target_plan, q) else None
@@ -110,7 +116,9 @@ def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: fl
         static_free = model.contact.PolylineFree(q, fingers)
     if not static_free:
         geometries = wp.Geometries([*st.removed, held, between])
-        if not _NoDeeper(np.array([model.MinDistance(qk, ignore_geometries=geometries, max_distance=0.02) for qk in q])):
+        # At the fingers the edge checks had (the model's own are whatever a query set last).
+        d = [model.MinDistance(qk, ignore_geometries=geometries, max_distance=0.02, fingers=fingers) for qk in q]
+        if not _NoDeeper(np.array(d)):
             return Verdict(False, "static")
     if st.mode == Mode.CARRY and held is not None and st.held_spheres:
         # The carried mushroom, which the scene holds where it grew, not in the hand: no

@@ -26,7 +26,8 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.trajectories import PiecewisePolynomial
 
-from hrc_planner.planning.certify import AT_GRASP_MODES, HELD_MODES, BrakeAlong, BrakingTime, Certify
+from hrc_planner.planning.certify import AT_GRASP_MODES, HELD_MODES, BrakeAlong, BrakingTime, Certify, MeasuredFingers
+from hrc_planner.planning.crate import ReleaseSpots
 from hrc_planner.planning.mpc import MpcConfig, MpcProblem, OperatorPrediction, SolveMpc
 from hrc_planner.planning.operator_view import UNKNOWN, OperatorView
 from hrc_planner.planning.planning_model import PlanningModel
@@ -34,7 +35,7 @@ from hrc_planner.planning.rendezvous import MeetingRate
 from hrc_planner.planning.safety import SeparationMonitor
 from hrc_planner.planning.settings import PlannerConfig
 from hrc_planner.planning.strategies import MakeStrategy, OperatorIntent, Rescan, Retry
-from hrc_planner.planning.task import PhaseReference, Reroute, StepEvading, StepTask
+from hrc_planner.planning.task import CLOSED_FINGER, OPEN, PhaseReference, Reroute, StepEvading, StepTask
 from hrc_planner.planning.types import ON_ITS_BAG, Mode, MushroomStatus, Observation, Plan, PlannerState
 from hrc_planner.planning.waypoints import HeldSpheres, Waypoints
 from hrc_planner.robot import PANDA_TCP_FRAME
@@ -59,6 +60,10 @@ STATIC_RELINEARIZATIONS = 1
 # this many angles, and this many seeded random configurations.
 DROP_IK_TURNS = 8
 DROP_IK_SEEDS = 4
+# Places in the crate tried for a release, best first (planning/crate.py).
+RELEASE_SPOTS = 5
+# The outer face of each open finger from the grasp frame, along the jaws [m].
+OPEN_JAW_REACH_M = 0.052
 
 
 def DropConfiguration(model: PlanningModel, X_WDrop: RigidTransform, q_home: np.ndarray, *, margin: float,
@@ -225,51 +230,69 @@ class PlannerCore:
 
     def ReleasePose(self, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Optional[tuple]:
         """(q_over, q_low) [n] each: over the crate at `q_cmd`'s height, and straight below it
-        the arm configuration at which the carried mushroom's
-        lowest point (its cap centre less its radius, from `obs.caps`) is `release_clearance`
-        above the crate's floor or the highest mushroom already in the crate (its top from
-        `obs.tops`; cap centre plus radius where not measured, which misses a stipe standing up);
-        None when it is there already, no crate is known, or the way down is not free."""
+        the arm configuration at which the carried mushroom's lowest point (its cap centre less
+        its radius, from `obs.caps`) is `release_clearance` above the crate's floor or the
+        mushrooms already in the crate under it (their tops from `obs.tops`; cap centre plus
+        radius where not measured). The carried mushroom's footprint goes over the lowest part of
+        the crate (planning/crate.py: the floor where a spot is free); of the `RELEASE_SPOTS`
+        best spots and the crate's middle, and the depths the hand fits to there, the one that
+        leaves the shortest fall and that the arm reaches straight down and, the jaws open, up. None when it is there already, no crate is
+        known, or no way down is free."""
         if self.crate_box is None or st.target is None or st.target >= len(obs.caps):
             return None
         lo, hi = self.crate_box
         cap = obs.caps[st.target]
-        pile = lo[2]
+        lying = []
         for m in np.flatnonzero(np.asarray(obs.status) == MushroomStatus.IN_CRATE):
             if m < len(obs.caps) and np.all(obs.caps[m, :2] >= lo[:2]) and np.all(obs.caps[m, :2] <= hi[:2]):
                 top = obs.tops[m] if m < len(obs.tops) else obs.caps[m, 2] + obs.caps[m, 3]
-                pile = max(pile, float(top))
-        drop = float(cap[2] - cap[3]) - (pile + self.settings.release_clearance)
+                lying.append([obs.caps[m, 0], obs.caps[m, 1], float(top), obs.caps[m, 3]])
         X = self.model.X_WG(q_cmd)
         # The fingertips stay clear of the floor and the pile too (they may reach lower than the cap).
         tip = self.model.plant.GetFrameByName(PANDA_TCP_FRAME, self.model.robot).CalcPoseInWorld(self.model.plant_context)
-        drop = min(drop, float(tip.translation()[2]) - (pile + 2.0 * self.settings.release_clearance))
-        if drop <= 0.005:
-            return None
-        static, wp = self.model.static, self.waypoints
-        # The carried mushroom is not in the planning scene: centre its footprint (the cap's
-        # disc and the stipe out to as far beyond the pads as the cap is) over the crate, so it
-        # goes down clear of the walls. As deep as the hand fits: the full drop, else less (the
-        # padded check, as the QP's static rows keep that margin from the crate's walls).
+        # The carried mushroom is not in the planning scene: its footprint (the cap's disc and
+        # the stipe out to as far beyond the pads as the cap is) goes inside the crate's walls.
+        # As deep as the hand fits: the full drop, else less (the padded check, as the QP's
+        # static rows keep that margin from the crate's walls).
         g = X.translation()
         base = g + (g - cap[:3])
         corners = [cap[:2] + [dx, dy] for dx in (-cap[3], cap[3]) for dy in (-cap[3], cap[3])]
-        points = np.array(corners + [g[:2], base[:2]])
-        shift = 0.5 * (lo[:2] + hi[:2]) - 0.5 * (points.min(axis=0) + points.max(axis=0))
-        q_over, ok = self.model.SolveIK(RigidTransform(X.rotation(), g + [shift[0], shift[1], 0.0]), q_cmd,
-                                        position_tolerance=0.002, angle_tolerance=0.05)  # fmt: skip
-        if not ok:
-            return None
-        for fraction in (1.0, 0.8, 0.6, 0.4, 0.2):
-            X_low = RigidTransform(X.rotation(), g + [shift[0], shift[1], -fraction * drop])
+        # And the jaws, which open wide there (they move along the grasp frame's y).
+        jaws = [g[:2] + sign * OPEN_JAW_REACH_M * X.rotation().col(1)[:2] for sign in (-1.0, 1.0)]
+        points = np.array(corners + jaws + [g[:2], base[:2]])
+        static, wp = self.model.static, self.waypoints
+        lowest, tip_z = float(cap[2] - cap[3]), float(tip.translation()[2])
+        options = []  # (the fall left after the release [m], shift, drop)
+        spots = ReleaseSpots(points, lo, hi, np.array(lying))
+        # The best few, and the middle of the crate (the most room for the hand) as the last resort.
+        middle = 0.5 * (lo[:2] + hi[:2]) - 0.5 * (points.min(axis=0) + points.max(axis=0))
+        spots = spots[:RELEASE_SPOTS] + [min(spots, key=lambda spot: float(np.linalg.norm(spot[0] - middle)))]
+        for shift, pile in spots:
+            drop = min(lowest - (pile + self.settings.release_clearance), tip_z - (pile + 2.0 * self.settings.release_clearance))
+            if drop <= 0.005 and not options:
+                return None  # low enough over the best spot already: let go here
+            options += [(lowest - fraction * drop - pile, shift, fraction * drop) for fraction in (1.0, 0.8, 0.6, 0.4, 0.2)
+                        if fraction * drop > 0.005]  # fmt: skip
+        over = {}
+        for _, shift, drop in sorted(options, key=lambda o: o[0]):
+            key = tuple(np.round(shift, 6))
+            if key not in over:
+                over[key] = self.model.SolveIK(RigidTransform(X.rotation(), g + [shift[0], shift[1], 0.0]), q_cmd,
+                                               position_tolerance=0.002, angle_tolerance=0.05)  # fmt: skip
+            q_over, ok = over[key]
+            if not ok:
+                continue
+            X_low = RigidTransform(X.rotation(), g + [shift[0], shift[1], -drop])
             q_low, ok = self.model.SolveIK(X_low, q_over, position_tolerance=0.002, angle_tolerance=0.05)
             if not ok:
                 continue
             with static.Ignoring(wp.Bodies([*st.removed, st.target])):
                 # Down in one straight joint-space line (its footprint shift on the way: a stop
                 # at q_over, a centimetre off, made a spline that bends back on itself, 0.1 s
-                # slower), and back up to q_over after the release.
-                if static.SplineFree(np.stack([q_cmd, q_low]), 0.006) and static.SplineFree(np.stack([q_low, q_over]), 0.006):
+                # slower), the jaws closed on the stipe; and, opened wide by the release, back
+                # up to q_over (jaws that opened against a wall held the arm there for 50 s).
+                if (static.SplineFree(np.stack([q_cmd, q_low]), CLOSED_FINGER)
+                        and static.SplineFree(np.stack([q_low, q_over]), 0.5 * OPEN[1])):  # fmt: skip
                     return q_over, q_low
         return None
 
@@ -327,7 +350,7 @@ class PlannerCore:
         d.qp_ticks += 1
         q_guess, solve_ms = None, 0.0
         for _ in range(1 + STATIC_RELINEARIZATIONS):
-            result = self._SolveQp(st, q_cmd, v_cmd, times, rate, operator, q_guess)
+            result = self._SolveQp(st, q_cmd, v_cmd, times, rate, operator, q_guess, MeasuredFingers(obs))
             solve_ms += result.solve_ms
             if result.status.startswith("solver") or result.status == "nan_state":
                 break
@@ -386,8 +409,9 @@ class PlannerCore:
                 rate *= st.safety.speed_scale
         return rate
 
-    def _SolveQp(self, st: PlannerState, q_cmd, v_cmd, times, rate, operator, q_guess=None):
-        """The tick's QP; its distances linearised at `q_guess` [K+1, n] (default: the last plan)."""
+    def _SolveQp(self, st: PlannerState, q_cmd, v_cmd, times, rate, operator, q_guess=None, fingers=None):
+        """The tick's QP; its distances linearised at `q_guess` [K+1, n] (default: the last plan),
+        with the fingers at `fingers` [m] each (None: as the model last had them)."""
         K = self.settings.knots
         if st.evading or st.reference is None:
             q_ref = np.repeat(q_cmd[None], K + 1, 0)
@@ -417,6 +441,7 @@ class PlannerCore:
             q0=q_cmd, v0=v_cmd, q_ref=q_ref, q_guess=q_guess, operator=operator,
             static=lambda q: self.model.StaticLinearization(
                 q, max_distance=self.mpc.static_margin + self.mpc.static_activation, ignore_geometries=ignore,
+                fingers=fingers,
             ),
         )  # fmt: skip
         return SolveMpc(problem, config, self.model.kinematics, self.model.plant_context)

@@ -142,20 +142,22 @@ class PlanningModel:
         *,
         max_distance: float = 0.25,
         ignore_geometries: frozenset = frozenset(),
+        fingers: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Signed distances of robot-scene and robot-robot pairs and their gradients.
 
         Args:
             max_distance: pairs further apart are left out [m].
             ignore_geometries: leave out pairs with these geometries (the grasped mushroom).
+            fingers: each finger's position [m]; None keeps the model's last.
         Returns:
             d [m] and grad [m, n_arm]: d_i(q) ~ d_i + grad_i . (q - q_arm).
         """
-        return self._Pairs(q_arm, max_distance, ignore_geometries, want_gradient=True)
+        return self._Pairs(q_arm, max_distance, ignore_geometries, want_gradient=True, fingers=fingers)
 
-    def _Pairs(self, q_arm, max_distance, ignore_geometries, want_gradient):
+    def _Pairs(self, q_arm, max_distance, ignore_geometries, want_gradient, fingers=None):
         plant, ctx = self.plant, self.plant_context
-        self.SetArm(q_arm)
+        self.SetArm(q_arm, fingers)
         query = self.scene_graph.get_query_output_port().Eval(self.sg_context)
         world = plant.world_frame()
         ds = []
@@ -209,9 +211,11 @@ class PlanningModel:
         np.add.at(grads, np.asarray(rows, dtype=int), np.asarray(signs)[:, None] * g)
         return np.asarray(ds), grads
 
-    def MinDistance(self, q_arm: np.ndarray, *, ignore_geometries=frozenset(), max_distance=0.1) -> float:
-        """Smallest signed distance of any robot-scene or robot-robot pair at q_arm [m]."""
-        d, _ = self._Pairs(q_arm, max_distance, frozenset(ignore_geometries), want_gradient=False)
+    def MinDistance(self, q_arm: np.ndarray, *, ignore_geometries=frozenset(), max_distance=0.1,
+                    fingers: float | None = None) -> float:  # fmt: skip
+        """Smallest signed distance of any robot-scene or robot-robot pair at q_arm (fingers at
+        `fingers` [m] each, if given; else as last set) [m]."""
+        d, _ = self._Pairs(q_arm, max_distance, frozenset(ignore_geometries), want_gradient=False, fingers=fingers)
         return float(d.min()) if d.size else max_distance
 
     def DistancesTo(self, q_arm: np.ndarray, geometries, *, fingers: float | None = None,
