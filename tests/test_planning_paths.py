@@ -390,6 +390,23 @@ def test_release_spots_are_over_the_floor_where_it_is_free_else_over_the_lowest_
     assert floor == pytest.approx(0.14) and np.all(footprint[:, 0] + shift[0] >= 0.15 - 1e-9)
 
 
+def test_distances_are_at_the_fingers_asked_for_not_the_last_ones_set(free_model):
+    """A small block where the open left finger is and the closed one is not: `MinDistance` and
+    `StaticLinearization` give the distances of the fingers they are asked for, whatever a query
+    set before (the gate's no-deeper rule and the QP's rows read them at the measured fingers)."""
+    X_WG = free_model.X_WG(Q_HOME)
+    m = _BoxModel(RigidTransform(X_WG.rotation(), X_WG @ np.array([0.0, 0.055, -0.01])), (0.01, 0.01, 0.01))
+    d_open, d_closed = m.MinDistance(Q_HOME, fingers=0.04), m.MinDistance(Q_HOME, fingers=0.0)
+    assert d_open < 0.0 < d_closed  # the open finger in the block, the closed one clear of it
+    m.SetArm(Q_HOME, 0.0)
+    assert m.MinDistance(Q_HOME, fingers=0.04) == pytest.approx(d_open)
+    m.SetArm(Q_HOME, 0.04)
+    assert m.MinDistance(Q_HOME, fingers=0.0) == pytest.approx(d_closed)
+    m.SetArm(Q_HOME, 0.0)
+    d, _ = m.StaticLinearization(Q_HOME, max_distance=0.1, fingers=0.04)
+    assert d.min() == pytest.approx(d_open)
+
+
 def test_static_linearization_gradients_match_finite_differences(board_model):
     """The distance rows' gradients (one spatial Jacobian per body, moved to each witness point)
     against central differences of the signed distances themselves, pair by pair."""
