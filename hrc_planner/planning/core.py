@@ -236,8 +236,8 @@ class PlannerCore:
         radius where not measured). The carried mushroom's footprint goes over the lowest part of
         the crate (planning/crate.py: the floor where a spot is free); of the `RELEASE_SPOTS`
         best spots and the crate's middle, and the depths the hand fits to there, the one that
-        leaves the shortest fall and that the arm reaches straight down and, the jaws open, up. None when it is there already, no crate is
-        known, or no way down is free."""
+        leaves the shortest fall and that the arm reaches straight down and, the jaws open, up.
+        None when it is there already, no crate is known, or no way down is free."""
         if self.crate_box is None or st.target is None or st.target >= len(obs.caps):
             return None
         lo, hi = self.crate_box
