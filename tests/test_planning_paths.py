@@ -383,6 +383,13 @@ def test_release_spots_are_over_the_floor_where_it_is_free_else_over_the_lowest_
     nearest = np.clip(one[0, :2], box.min(axis=0), box.max(axis=0))
     assert np.linalg.norm(nearest - one[0, :2]) >= LYING_RADII * 0.02
     assert spots[-1][1] == pytest.approx(0.16)  # the worst spot is on it
+    # The best few, and the middle (here on the mushroom: the last resort) after them.
+    few = ReleaseSpots(footprint, lo, hi, one, best=3)
+    assert len(few) == 4 and all(np.allclose(a[0], b[0]) for a, b in zip(few[:3], spots[:3]))
+    np.testing.assert_allclose(footprint.mean(axis=0) + few[-1][0], [0.15, 0.10])
+    assert few[-1][1] == pytest.approx(0.16)
+    # The middle among the best already: not twice.
+    assert len(ReleaseSpots(footprint, lo, hi, np.zeros((0, 4)), best=3)) == 3
     # Two piles that cover the floor between them: the lower one.
     piles = np.array([[x, y, 0.18 if x < 0.15 else 0.14, 0.02] for x in np.arange(0.0, 0.31, 0.03)
                       for y in np.arange(0.0, 0.21, 0.03)])  # fmt: skip

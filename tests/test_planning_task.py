@@ -162,9 +162,21 @@ def test_a_pick_goes_through_every_phase_with_the_preset_grip():
     np.testing.assert_allclose(st.reference.value(st.reference.duration), Q_DROP)
     q = Finish(st)
     StepTask(core, st, Obs(5.0, q, [HELD]), q)
-    assert st.mode == Mode.RELEASE and st.gripper[0] == 0.0 and st.detach_request is None
+    # Let go as wide as the jaws came in around the stipe, no wider (in a crate).
+    assert st.mode == Mode.RELEASE and st.gripper == (0.0, 0.03, 0.0) and st.detach_request is None
     StepTask(core, st, Obs(5.6, q, [HELD]), q)
     assert st.mode == Mode.IDLE and st.target is None and st.target_plan is None
+    assert st.gripper == (0.0, 0.03, 0.0)  # and kept so out of the crate
+    # The next target's jaws open wider: not by the crate, but on the way; its path is checked
+    # at the wider jaws.
+    core.strategy.target, core.strategy.plan = 1, Waypoint(q_pre=0.2, opening=0.05)
+    StepTask(core, st, Obs(5.7, q, [MushroomStatus.IN_CRATE, ON_BAG]), q)
+    assert st.mode == Mode.APPROACH and st.target == 1 and st.gripper == (0.0, 0.03, 0.0)
+    assert core.waypoints.paths[-1][2] == pytest.approx(0.025)
+    st.tau = 0.6 * st.reference.duration
+    q = st.reference.value(st.tau)
+    StepTask(core, st, Obs(6.0, q, [MushroomStatus.IN_CRATE, ON_BAG]), q)
+    assert st.gripper == (0.0, 0.05, 0.0)
 
 
 def test_once_the_stipe_is_off_the_grip_eases_to_the_carry_force():

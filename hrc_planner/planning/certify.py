@@ -103,12 +103,14 @@ def OnTheLine(model, plan, q: np.ndarray, tolerance: float = ON_THE_LINE_M) -> b
     return True
 
 
-def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: float, *, meeting: bool) -> Verdict:
-    """Checks `trajectory` over [t, t + window] (module docstring)."""
+def Certify(core, st, obs, trajectory: PiecewisePolynomial, t: float, window: float, *, meeting: bool,
+            fingers: Optional[float] = None) -> Verdict:  # fmt: skip
+    """Checks `trajectory` over [t, t + window] (module docstring), the fingers at `fingers` [m]
+    each (None: as measured, `MeasuredFingers`)."""
     s, model = core.settings, core.model
     times = t + np.linspace(0.0, window, max(2, int(np.ceil(window / SAMPLE_S)) + 1))
     q = np.stack([trajectory.value(tk)[:, 0] for tk in times])
-    fingers = MeasuredFingers(obs)
+    fingers = MeasuredFingers(obs) if fingers is None else float(fingers)
     wp = core.waypoints
     held = st.target if st.mode in HELD_MODES else None
     between = st.target if st.mode in AT_GRASP_MODES and OnTheLine(model, st.target_plan, q) else None

@@ -35,7 +35,7 @@ from hrc_planner.planning.rendezvous import MeetingRate
 from hrc_planner.planning.safety import SeparationMonitor
 from hrc_planner.planning.settings import PlannerConfig
 from hrc_planner.planning.strategies import MakeStrategy, OperatorIntent, Rescan, Retry
-from hrc_planner.planning.task import CLOSED_FINGER, OPEN, PhaseReference, Reroute, StepEvading, StepTask
+from hrc_planner.planning.task import CLOSED_FINGER, PhaseReference, ReleaseOpening, Reroute, StepEvading, StepTask
 from hrc_planner.planning.types import ON_ITS_BAG, Mode, MushroomStatus, Observation, Plan, PlannerState
 from hrc_planner.planning.waypoints import HeldSpheres, Waypoints
 from hrc_planner.robot import PANDA_TCP_FRAME
@@ -62,8 +62,9 @@ DROP_IK_TURNS = 8
 DROP_IK_SEEDS = 4
 # Places in the crate tried for a release, best first (planning/crate.py).
 RELEASE_SPOTS = 5
-# The outer face of each open finger from the grasp frame, along the jaws [m].
-OPEN_JAW_REACH_M = 0.052
+# The outer face of each finger beyond its position, along the jaws [m] (the jaws opened wide,
+# 8 cm, reach 5.2 cm from the grasp frame to each side).
+FINGER_OUTER_M = 0.012
 
 
 def DropConfiguration(model: PlanningModel, X_WDrop: RigidTransform, q_home: np.ndarray, *, margin: float,
@@ -236,7 +237,8 @@ class PlannerCore:
         radius where not measured). The carried mushroom's footprint goes over the lowest part of
         the crate (planning/crate.py: the floor where a spot is free); of the `RELEASE_SPOTS`
         best spots and the crate's middle, and the depths the hand fits to there, the one that
-        leaves the shortest fall and that the arm reaches straight down and, the jaws open, up.
+        leaves the shortest fall and that the arm reaches straight down and, the jaws open to
+        `task.ReleaseOpening`, up.
         None when it is there already, no crate is known, or no way down is free."""
         if self.crate_box is None or st.target is None or st.target >= len(obs.caps):
             return None
@@ -257,17 +259,14 @@ class PlannerCore:
         g = X.translation()
         base = g + (g - cap[:3])
         corners = [cap[:2] + [dx, dy] for dx in (-cap[3], cap[3]) for dy in (-cap[3], cap[3])]
-        # And the jaws, which open wide there (they move along the grasp frame's y).
-        jaws = [g[:2] + sign * OPEN_JAW_REACH_M * X.rotation().col(1)[:2] for sign in (-1.0, 1.0)]
+        # And the jaws, which open there (they move along the grasp frame's y).
+        fingers = 0.5 * ReleaseOpening(st)
+        jaws = [g[:2] + sign * (fingers + FINGER_OUTER_M) * X.rotation().col(1)[:2] for sign in (-1.0, 1.0)]
         points = np.array(corners + jaws + [g[:2], base[:2]])
         static, wp = self.model.static, self.waypoints
         lowest, tip_z = float(cap[2] - cap[3]), float(tip.translation()[2])
         options = []  # (the fall left after the release [m], shift, drop)
-        spots = ReleaseSpots(points, lo, hi, np.array(lying))
-        # The best few, and the middle of the crate (the most room for the hand) as the last resort.
-        middle = 0.5 * (lo[:2] + hi[:2]) - 0.5 * (points.min(axis=0) + points.max(axis=0))
-        spots = spots[:RELEASE_SPOTS] + [min(spots, key=lambda spot: float(np.linalg.norm(spot[0] - middle)))]
-        for shift, pile in spots:
+        for shift, pile in ReleaseSpots(points, lo, hi, np.array(lying), best=RELEASE_SPOTS):
             drop = min(lowest - (pile + self.settings.release_clearance), tip_z - (pile + 2.0 * self.settings.release_clearance))
             if drop <= 0.005 and not options:
                 return None  # low enough over the best spot already: let go here
@@ -289,10 +288,10 @@ class PlannerCore:
             with static.Ignoring(wp.Bodies([*st.removed, st.target])):
                 # Down in one straight joint-space line (its footprint shift on the way: a stop
                 # at q_over, a centimetre off, made a spline that bends back on itself, 0.1 s
-                # slower), the jaws closed on the stipe; and, opened wide by the release, back
-                # up to q_over (jaws that opened against a wall held the arm there for 50 s).
+                # slower), the jaws closed on the stipe; and, opened by the release, back up to
+                # q_over (jaws that opened against a wall held the arm there for 50 s).
                 if (static.SplineFree(np.stack([q_cmd, q_low]), CLOSED_FINGER)
-                        and static.SplineFree(np.stack([q_low, q_over]), 0.5 * OPEN[1])):  # fmt: skip
+                        and static.SplineFree(np.stack([q_low, q_over]), fingers)):  # fmt: skip
                     return q_over, q_low
         return None
 
@@ -349,8 +348,9 @@ class PlannerCore:
         d = st.diagnostics
         d.qp_ticks += 1
         q_guess, solve_ms = None, 0.0
+        fingers = MeasuredFingers(obs)  # the QP's static rows and the gate at the same fingers
         for _ in range(1 + STATIC_RELINEARIZATIONS):
-            result = self._SolveQp(st, q_cmd, v_cmd, times, rate, operator, q_guess, MeasuredFingers(obs))
+            result = self._SolveQp(st, q_cmd, v_cmd, times, rate, operator, q_guess, fingers)
             solve_ms += result.solve_ms
             if result.status.startswith("solver") or result.status == "nan_state":
                 break
@@ -361,7 +361,7 @@ class PlannerCore:
             )
             tick = 1.0 / s.rate_hz
             window = tick + BrakingTime(candidate.EvalDerivative(t + tick, 1)[:, 0], self.mpc.a_max)
-            verdict = Certify(self, st, obs, candidate, t, window, meeting=meeting)
+            verdict = Certify(self, st, obs, candidate, t, window, meeting=meeting, fingers=fingers)
             if verdict.certified or verdict.reason != "static":
                 break
             # The static rows are linearised at the previous plan; where the new plan moved

@@ -10,6 +10,8 @@ mushrooms already there, the centre preferred among equals.
 
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
 # Spots tried per axis over the crate's inside.
@@ -21,13 +23,16 @@ WALL_MARGIN = 0.01
 LYING_RADII = 1.25
 
 
-def ReleaseSpots(footprint: np.ndarray, lo: np.ndarray, hi: np.ndarray, lying: np.ndarray) -> list[tuple[np.ndarray, float]]:
+def ReleaseSpots(footprint: np.ndarray, lo: np.ndarray, hi: np.ndarray, lying: np.ndarray,
+                 best: Optional[int] = None) -> list[tuple[np.ndarray, float]]:  # fmt: skip
     """Places for the footprint in the crate, best first.
 
     Args:
         footprint: [P, 2] points of the carried mushroom's outline from above, where it is now [m].
         lo, hi: [>=3] the crate's inside (floor at lo z) [m].
         lying: [M, 4] the mushrooms in the crate: cap centre x, y, their top z, cap radius [m].
+        best: only the best this many, and the spot at the crate's middle (the most room for the
+            hand, the last resort) after them where it is not among them; None: all.
     Returns:
         [(shift [2] that moves the footprint there, the floor z under it [m]), ...] by the floor's
         height, then by the distance from the crate's centre; every spot keeps the footprint
@@ -57,4 +62,7 @@ def ReleaseSpots(footprint: np.ndarray, lo: np.ndarray, hi: np.ndarray, lying: n
                     floor = max(floor, float(top))
             spots.append((floor, float(np.linalg.norm(c - middle)), c - centre))
     spots.sort(key=lambda s: (round(s[0], 4), s[1]))
+    if best is not None:
+        central = min(spots, key=lambda s: s[1])
+        spots = spots[:best] + ([central] if all(s is not central for s in spots[:best]) else [])
     return [(shift, floor) for floor, _, shift in spots]

@@ -36,6 +36,25 @@ _FREE_SPACE = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT, Mode.IDLE)
 REROUTE_FROM_RAD = 0.01
 
 
+def ReleaseOpening(st: PlannerState) -> float:
+    """How wide the jaws open to let the target go [m]: as wide as they came in around its stipe
+    (the target plan's opening), which frees it, and no wider (jaws opened wide in a crate
+    reach over the mushrooms already there, and need a free spot twice the size). They stay at
+    that width out of the crate and until the next approach pre-sets its own."""
+    tp = st.target_plan
+    return OPEN[1] if tp is None else float(min(tp.opening, OPEN[1]))
+
+
+def Released(st: PlannerState) -> tuple:
+    """The gripper command that lets the target go (`ReleaseOpening`, no force)."""
+    return (0.0, ReleaseOpening(st), 0.0)
+
+
+def Unforced(st: PlannerState) -> tuple:
+    """The gripper command open at its present width, no force (between picks)."""
+    return (0.0, max(float(st.gripper[1]), 0.0) if st.gripper[0] < 0.5 else OPEN[1], 0.0)
+
+
 def SetMode(st: PlannerState, mode: Mode, t: float) -> None:
     """Enters `mode`; its reference is built from the commanded state by `PhaseReference`."""
     st.mode, st.mode_start, st.reference, st.tau = mode, t, None, 0.0
@@ -60,7 +79,8 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
         return None if waypoints is None else np.vstack([*prefix, waypoints])
 
     if st.mode == Mode.APPROACH and tp is not None:
-        waypoints = path(tp.q_pre, fingers=open_fingers, via=tp.stages_in)
+        # The jaws widen to the grasp's opening on the way (StepTask): checked at the wider.
+        waypoints = path(tp.q_pre, fingers=max(open_fingers, 0.5 * min(tp.opening, 0.08)), via=tp.stages_in)
         return None if waypoints is None else wp.Reference(waypoints)
     if st.mode == Mode.DESCEND and tp is not None:
         return wp.DescendReference(np.vstack([q_cmd, tp.descend[1:]]))
@@ -169,7 +189,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         st.reselect = False
         # The jaws are pre-set for the grasp on the way, not here: by the crate they would close
         # on the mushroom just let go.
-        st.gripper = OPEN
+        st.gripper = Unforced(st)
         SetMode(st, Mode.APPROACH, t)
 
     if st.mode == Mode.APPROACH and tp is not None and st.reference is not None and st.tau >= 0.5 * st.reference.duration:
@@ -178,7 +198,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
     if st.mode in (Mode.APPROACH, Mode.DESCEND):
         keep_plan = strategy.GiveUp(core, st, obs)
     if st.mode == Mode.IDLE:
-        st.gripper = OPEN
+        st.gripper = Unforced(st)
         st.target_plan, st.meeting_time = None, None
         if s.enabled:  # else the operator works alone
             choice = strategy.Choose(core, st, obs, q_cmd)
@@ -196,7 +216,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         SetMode(st, Mode.GRIP, t)
     elif st.mode == Mode.GRIP and (let_go := strategy.HoldsForOperator(core, st, obs)) is not None:
         if let_go:
-            st.gripper = (0.0, min(tp.opening, 0.08), 0.0)
+            st.gripper = Released(st)
             SetMode(st, Mode.RELEASE, t)
     elif st.mode == Mode.GRIP and t - st.mode_start >= s.grip_time_s - TIME_TOLERANCE_S:
         if obs.fingers.sum() < 0.002:  # closed on nothing
@@ -218,12 +238,12 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
             st.exit_via, st.lower_to = release
             SetMode(st, Mode.LOWER, t)
         else:  # already low enough (or no crate known): let go here
-            st.gripper = OPEN
+            st.gripper = Released(st)
             SetMode(st, Mode.RELEASE, t)
     elif st.mode == Mode.LOWER and (
         (done and error < 0.01 and np.linalg.norm(q_cmd - st.lower_to) < 0.01) or t - st.mode_start > LOWER_TIMEOUT_S
     ):  # at the release pose (or held short of it too long: let go where it is)
-        st.gripper = OPEN
+        st.gripper = Released(st)
         SetMode(st, Mode.RELEASE, t)
     elif st.mode == Mode.RELEASE and t - st.mode_start >= s.release_time_s - TIME_TOLERANCE_S:
         st.target, st.meeting_time, st.held_spheres = None, None, None
