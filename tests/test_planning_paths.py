@@ -315,13 +315,12 @@ def crate_model():
     return _CrateModel([0.75, 0.0, 0.45])
 
 
-def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile(crate_model):
-    """Into an empty crate, and into one with a mushroom in its middle (set down beside it, on the
-    floor: let go over it, it would roll off it), within 2 cm of the floor; into a crate whose
-    floor is covered, within 2 cm of the pile's top."""
+@pytest.fixture(scope="module")
+def crate_core(crate_model):
+    """A planner core over the crate (its drop pose 12 cm above the crate's middle, the jaws along
+    world y), the crate's inside lo, hi."""
     from pydrake.math import RotationMatrix
 
-    from hrc_planner.planning.crate import LYING_RADII
     from hrc_planner.sim.station import CrateInside
 
     model, crate = crate_model
@@ -330,7 +329,31 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
     X_drop = RigidTransform(RotationMatrix.MakeXRotation(np.pi), np.asarray(crate.xyz) + [0, 0, 0.12])
     planner = PlannerSystem(model, BODY, PlannerConfig(), q_home=Q_HOME, X_WDrop=X_drop, num_robot_positions=nr,
                             finger_indices=(nr - 2, nr - 1), crate_box=(lo, hi))  # fmt: skip
-    core = planner.core
+    return planner.core, lo, hi
+
+
+def _Released(core, held, lying, target_plan=None):
+    """Where `core` lets `held` [4] go over `lying` [[4], ...]: the carried mushroom's lowest point
+    at the release [m] and (q_over, q_low)."""
+    model, q_above = core.model, core.q_drop
+    caps = np.array([held, *lying])
+    status = np.array([MushroomStatus.HELD_BY_ROBOT] + [MushroomStatus.IN_CRATE] * len(lying))
+    obs = Observation(time=0.0, q=q_above, fingers=np.array([0.006, 0.006]), caps=caps, status=status,
+                      tops=np.zeros(0))  # fmt: skip
+    release = core.ReleasePose(PlannerState(mode=Mode.CARRY, target=0, target_plan=target_plan), obs, q_above)
+    assert release is not None
+    drop = model.X_WG(q_above).translation()[2] - model.X_WG(release[1]).translation()[2]
+    return held[2] - held[3] - drop, release
+
+
+def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile(crate_model, crate_core):
+    """Into an empty crate, and into one with a mushroom in its middle (set down beside it, on the
+    floor: let go over it, it would roll off it), within 2 cm of the floor; into a crate whose
+    floor is covered, within 2 cm of the pile's top."""
+    from hrc_planner.planning.crate import LYING_RADII
+
+    model, crate = crate_model
+    core, lo, hi = crate_core
     q_above = core.q_drop
     p_G = model.X_WG(q_above).translation()
     held = np.array([*(p_G + [0.03, 0.0, -0.03]), 0.025])  # its cap beside and below the pads
@@ -339,21 +362,12 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
     covered = [np.array([x, y, lo[2] + 0.05 - r, r]) for x in np.arange(lo[0], hi[0] + 0.05, 0.05)
                for y in np.arange(lo[1], hi[1] + 0.05, 0.05)]  # fmt: skip
     for lying, floor in (([], lo[2]), (middle, lo[2]), (covered, lo[2] + 0.05)):
-        caps = np.array([held, *lying])
-        status = np.array([MushroomStatus.HELD_BY_ROBOT] + [MushroomStatus.IN_CRATE] * len(lying))
-        obs = Observation(time=0.0, q=q_above, fingers=np.array([0.006, 0.006]), caps=caps, status=status,
-                          tops=np.zeros(0))  # fmt: skip
-        st = PlannerState(mode=Mode.CARRY, target=0)
-        release = core.ReleasePose(st, obs, q_above)
-        assert release is not None
-        q_over, q_low = release
+        lowest, (q_over, q_low) = _Released(core, held, lying)
         p_over = model.X_WG(q_over).translation()
         np.testing.assert_allclose(p_over[2], p_G[2], atol=0.003)  # over the crate at the carry's height
         # Then straight down (each IK solution within its 2 mm position tolerance).
         np.testing.assert_allclose(model.X_WG(q_low).translation()[:2], p_over[:2], atol=0.0045)
         p_low = model.X_WG(q_low).translation()
-        drop = p_G[2] - p_low[2]
-        lowest = held[2] - held[3] - drop
         assert 0.0 <= lowest - floor <= 0.02, (len(lying), lowest - floor)
         # The carried mushroom's footprint (cap disc, pads, the stipe beyond) moved over the
         # crate's inside, clear of its walls, and, where it lands on the floor, of the others.
@@ -364,6 +378,29 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
             for other in lying:
                 nearest = np.clip(other[:2], outline.min(axis=0), outline.max(axis=0))
                 assert np.linalg.norm(nearest - other[:2]) >= LYING_RADII * other[3]
+
+
+def test_jaws_opened_only_as_wide_as_they_came_in_fit_a_gap_on_the_floor_wide_open_ones_do_not(crate_core):
+    """Rows of mushrooms lying across the crate leave a 7 cm wide strip of floor free along its
+    middle (each kept out of a disc of 1.25 cap radii, measured from the footprint's box). The
+    jaws move along world y: wide open (8 cm) they reach 5.2 cm to each side and fit it nowhere,
+    so the mushroom is set down on a row; opened to the 3 cm they came in around the stipe
+    (2.7 cm to each side with the fingers) they fit the strip, and it goes down to the floor."""
+    from hrc_planner.planning.types import TargetPlan
+
+    core, lo, hi = crate_core
+    p_G = core.model.X_WG(core.q_drop).translation()
+    held = np.array([*(p_G + [0.03, 0.0, -0.03]), 0.025])
+    r, mid_y = 0.02, 0.5 * (lo[1] + hi[1])
+    rows = [np.array([x, mid_y + side * (0.035 + 1.25 * r), lo[2] + 0.05 - r, r])
+            for x in np.arange(lo[0], hi[0] + 1e-9, 0.02) for side in (-1.0, 1.0)]  # fmt: skip
+    q = core.q_drop
+    plan = TargetPlan(q, np.stack([q, q]), np.stack([q, q]), 0.03, X_WG=None, descend_s=0.1)
+    wide, _ = _Released(core, held, rows)
+    narrow, (q_over, _) = _Released(core, held, rows, target_plan=plan)
+    assert 0.0 <= wide - (lo[2] + 0.05) <= 0.02  # on the rows' tops
+    assert 0.0 <= narrow - lo[2] <= 0.02  # on the floor
+    assert abs(core.model.X_WG(q_over).translation()[1] - mid_y) < 0.008  # over the strip
 
 
 def test_release_spots_are_over_the_floor_where_it_is_free_else_over_the_lowest_pile():
