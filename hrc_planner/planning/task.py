@@ -36,13 +36,18 @@ _FREE_SPACE = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT, Mode.IDLE)
 REROUTE_FROM_RAD = 0.01
 
 
+def PlanOpening(tp) -> float:
+    """The jaws' opening around the stipe of a target plan, at most the gripper's widest [m]
+    (the widest without a plan)."""
+    return OPEN[1] if tp is None else float(min(tp.opening, OPEN[1]))
+
+
 def ReleaseOpening(st: PlannerState) -> float:
     """How wide the jaws open to let the target go [m]: as wide as they came in around its stipe
     (the target plan's opening), which frees it, and no wider (jaws opened wide in a crate
     reach over the mushrooms already there, and need a free spot twice the size). They stay at
     that width out of the crate and until the next approach pre-sets its own."""
-    tp = st.target_plan
-    return OPEN[1] if tp is None else float(min(tp.opening, OPEN[1]))
+    return PlanOpening(st.target_plan)
 
 
 def Released(st: PlannerState) -> tuple:
@@ -80,7 +85,7 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
 
     if st.mode == Mode.APPROACH and tp is not None:
         # The jaws widen to the grasp's opening on the way (StepTask): checked at the wider.
-        waypoints = path(tp.q_pre, fingers=max(open_fingers, 0.5 * min(tp.opening, 0.08)), via=tp.stages_in)
+        waypoints = path(tp.q_pre, fingers=max(open_fingers, 0.5 * PlanOpening(tp)), via=tp.stages_in)
         return None if waypoints is None else wp.Reference(waypoints)
     if st.mode == Mode.DESCEND and tp is not None:
         return wp.DescendReference(np.vstack([q_cmd, tp.descend[1:]]))
@@ -193,7 +198,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         SetMode(st, Mode.APPROACH, t)
 
     if st.mode == Mode.APPROACH and tp is not None and st.reference is not None and st.tau >= 0.5 * st.reference.duration:
-        st.gripper = (0.0, min(tp.opening, 0.08), 0.0)  # pre-configured before the arm arrives
+        st.gripper = (0.0, PlanOpening(tp), 0.0)  # pre-configured before the arm arrives
     keep_plan = None
     if st.mode in (Mode.APPROACH, Mode.DESCEND):
         keep_plan = strategy.GiveUp(core, st, obs)
