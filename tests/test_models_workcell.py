@@ -226,6 +226,29 @@ def test_constraint_holds_mushrooms_until_released():
     assert z < workcell.mushrooms[3].p_WM[2] - 0.1  # released: it falls
 
 
+def test_anchored_mushrooms_stay_exactly_in_place_until_released_and_a_released_one_stays_free():
+    plant, _, diagram, workcell = _Build(with_panda=False)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    workcell.Release(plant, pc, 2)  # picked before the anchoring: it stays free
+    workcell.Anchor(plant, pc)
+    assert [j.is_locked(pc) for j in workcell.free_joints] == [i != 2 for i in range(len(workcell.mushrooms))]
+    assert not any(plant.GetConstraintActiveStatus(pc, c) for c in workcell.attachments)
+    simulator.AdvanceTo(0.3)
+    for i, (s, b) in enumerate(zip(workcell.mushrooms, workcell.mushroom_bodies)):
+        X = plant.EvalBodyPoseInWorld(pc, plant.get_body(b))
+        if i == 2:
+            assert X.translation()[2] < s.p_WM[2] - 0.1  # it fell
+        else:
+            assert X.IsNearlyEqualTo(s.X_WM(), 1e-12)  # held rigidly (the constraint gives < 1 mm)
+    workcell.Release(plant, pc, 3)
+    assert not workcell.free_joints[3].is_locked(pc)
+    simulator.AdvanceTo(0.6)
+    z = plant.EvalBodyPoseInWorld(pc, plant.get_body(workcell.mushroom_bodies[3])).translation()[2]
+    assert z < workcell.mushrooms[3].p_WM[2] - 0.1
+
+
 def test_mounts_and_errors():
     plant, *_ = _Build(mount="weld", with_panda=False)
     assert plant.num_positions() == 0

@@ -132,6 +132,9 @@ class WorldManager:
         self.n = len(wc.mushrooms)
         self.status = np.full(self.n, ON_BAG, dtype=int)
         self.bodies = [plant.get_body(b) for b in wc.mushroom_bodies]
+        # The mushrooms on their bags held by locked joints (out of the contact solve) until
+        # picked, in place of their weld constraints.
+        wc.Anchor(plant, self.plant_context)
         self.picked_robot = self.picked_operator = self.dropped = 0
         self.cycle_times: list[float] = []
         self.targeted_at: dict[int, float] = {}  # when the robot first went for each mushroom
@@ -195,9 +198,7 @@ class WorldManager:
 
     # ------------------------------------------------------------------
     def _Release(self, i: int) -> None:
-        wc = self.st.workcell
-        if wc.attachments:
-            self.st.plant.SetConstraintActiveStatus(self.plant_context, wc.attachments[i], False)
+        self.st.workcell.Release(self.st.plant, self.plant_context, i)
 
     def _SetCollisions(self, i: int, enabled: bool) -> None:
         """Turns mushroom i's collisions off (while the operator carries it) or back on."""

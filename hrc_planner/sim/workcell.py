@@ -12,7 +12,11 @@ the `GraspCandidate` convention (origin on the stipe axis, +z approach, +y jaw c
 The Drake part writes SDFormat text for each piece (`MakeShelfSdf`, `MakeShiitakeSdf`,
 `MakeCrateSdf`) and `AddWorkcell` adds them all to a plant. Mushrooms are free bodies held to
 their bag by a weld constraint that the simulation releases when the stipe is picked
-(`mount="constraint"`), or rigidly welded (`mount="weld"`, for rendering), or free.
+(`mount="constraint"`), or rigidly welded (`mount="weld"`, for rendering), or free. A simulation
+may hold them by locking their free joints instead (`Workcell.Anchor`, per Context): rigid where
+the constraint gives a little, and left out of SAP's solve (a locked joint's six velocities are
+not unknowns of the contact problem; 14 mushrooms are 84 of the default plant's 93), until
+`Workcell.Release` lets one go.
 
 Frames: M, a mushroom's frame: origin on the stipe axis `embed` inside the bag surface, +z along
 the stipe toward the cap, +x perpendicular to the stipe in the vertical plane (pointing up),
@@ -321,6 +325,7 @@ class Workcell:
         attachments: per mushroom, the weld constraint holding it to its bag
             (MultibodyConstraintId; mount "constraint" only, else empty).
         bags: the bag layout.
+        free_joints: per mushroom, its free joint (mounts "constraint" and "free", else empty).
     """
 
     shelf: object
@@ -330,6 +335,24 @@ class Workcell:
     mushroom_bodies: list
     attachments: list
     bags: list[BagSpec]
+    free_joints: list = dc.field(default_factory=list)
+
+    def Anchor(self, plant, context) -> None:
+        """Holds every mushroom whose weld constraint is active in `context` by locking its free
+        joint instead (the constraint off): where it is, rigidly, its velocities out of the
+        contact solve. Only for mount "constraint"; a plant without them is left alone."""
+        for constraint, joint in zip(self.attachments, self.free_joints):
+            if plant.GetConstraintActiveStatus(context, constraint):
+                plant.SetConstraintActiveStatus(context, constraint, False)
+                joint.Lock(context)
+
+    def Release(self, plant, context, i: int) -> None:
+        """Lets mushroom i go from its bag in `context`: its weld constraint off and its free
+        joint unlocked (held either way, or by `Anchor`)."""
+        if self.attachments:
+            plant.SetConstraintActiveStatus(context, self.attachments[i], False)
+        if self.free_joints:
+            self.free_joints[i].Unlock(context)
 
 
 def AddWorkcell(
@@ -389,7 +412,7 @@ def AddWorkcell(
     # The shelf's link frame is the world frame. (Mushrooms are held to the shelf body rather
     # than to the world body: Drake 1.51 crashes on weld constraints to the world body.)
     shelf_body = plant.GetBodyByName("grow_shelf", shelf_instance)
-    instances, bodies, attachments = [], [], []
+    instances, bodies, attachments, free_joints = [], [], [], []
     for spec in specs:
         (instance,) = parser.AddModelsFromString(MakeShiitakeSdf(spec, material), "sdf")
         body = plant.GetBodyByName("shiitake", instance)
@@ -407,6 +430,7 @@ def AddWorkcell(
                 )
             )  # fmt: skip
             joint.SetDefaultPose(X_WM)
+            free_joints.append(joint)
         if mount == "constraint":
             attachments.append(
                 plant.AddWeldConstraint(shelf_body, X_WM, body, RigidTransform())
@@ -433,6 +457,7 @@ def AddWorkcell(
     return Workcell(
         shelf=shelf_instance, crates=crate_instances, mushrooms=specs,
         mushroom_instances=instances, mushroom_bodies=bodies, attachments=attachments, bags=bags,
+        free_joints=free_joints,
     )  # fmt: skip
 
 
