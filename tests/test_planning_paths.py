@@ -606,6 +606,10 @@ def test_a_carried_cap_is_kept_clear_of_the_scene(board_model):
     assert carried is not None
     np.testing.assert_allclose(carried[[0, -1]], [Q_A, Q_B])
     assert clearance(carried) >= cap[1] + m.path_config.padding - 0.003  # the padding, up to the edge step's sag
+    # The cap was the query's alone: no checker keeps it (the next query's arm is empty-handed).
+    for checker in [m.static.checker, m.contact.checker, *m.static._variants.values(), *m.contact._variants.values()]:
+        assert not checker.GetAllAddedCollisionShapes()
+    assert wp.Path(Q_A, Q_B, fingers=0.0).tolist() == arm_only.tolist()
     # A cap in the board where the carry starts: the arm's own path.
     inside = None
     for q in arm_only:

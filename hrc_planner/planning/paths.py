@@ -15,7 +15,9 @@ again.
 
 Geometries that leave the scene (a picked mushroom) and the target between the pads are given
 to each query as bodies to ignore, checked by a clone of the checker that filters them (the
-checker's own filters never change), so no query changes what the next one sees.
+checker's own filters never change), so no query changes what the next one sees. A carried
+mushroom (`HeldShape`) is added to the checker as spheres on the hand for the query, so every
+check of the query (Drake's, in C++) includes it, and taken off after.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import contextlib
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Callable, Iterable, Optional, Sequence
+from typing import Iterable, Optional, Sequence
 
 import numpy as np
 from pydrake.common import Parallelism
@@ -60,6 +62,23 @@ class PathConfig:
     densify: float = 0.08
     seed: int = 1
     searches: int = 2
+
+
+@dataclass(frozen=True)
+class HeldShape:
+    """A carried object as spheres fixed to a robot body of the checker's plant.
+
+    Attributes:
+        body: the body (a RigidBody of the checker's plant, e.g. the hand).
+        spheres: (centre in the body's frame p_BS [3], radius [m]) pairs.
+        margin: the clearance the spheres keep from the scene [m]. A checker keeps its robot-
+            environment padding from every robot geometry, so each sphere is added with radius
+            r + margin - padding (at least 0: then it keeps more than `margin`).
+    """
+
+    body: object
+    spheres: tuple
+    margin: float = 0.0
 
 
 @dataclass
@@ -98,7 +117,6 @@ class StaticChecker:
         plant = checker.plant()
         self.robot_bodies = [b for b in range(plant.num_bodies()) if checker.IsPartOfRobot(BodyIndex(b))]
         self.q_full = plant.GetPositions(plant.CreateDefaultContext()).copy()
-        self._held: Optional[Callable[[np.ndarray], bool]] = None
         # A copy: the binding returns the checker's own matrix.
         self._filters = np.array(checker.GetFilteredCollisionMatrix(), copy=True)
         self._active = checker  # the checker the checks use: this one or a variant
@@ -151,29 +169,37 @@ class StaticChecker:
         finally:
             self._active, self._ignored = saved
 
+    HELD_GROUP = "held"
+
     @contextlib.contextmanager
-    def Holding(self, clear: Optional[Callable[[np.ndarray], bool]]):
-        """Adds `clear(q_arm) -> bool` to every check (a carried mushroom, which the checker's
-        scene does not hold, kept clear of the scene); None adds nothing."""
-        saved = self._held
-        self._held = clear
+    def Holding(self, held: Optional[HeldShape]):
+        """Adds a carried object (which the checker's scene does not hold) to the checker that
+        is active at the block's start (after `Ignoring`: its bodies are left out against the
+        object too), for the checks inside the block; None adds nothing. It is Drake's own
+        geometry, so the configuration and edge checks include it (a check of the object in
+        Python at every configuration cost a third of a carry's path query)."""
+        if held is None:
+            yield
+            return
+        checker = self._active
+        padding = checker.MaybeGetUniformRobotEnvironmentPadding()
+        padding = checker.GetLargestPadding() if padding is None else padding
+        from pydrake.geometry import Sphere
+        from pydrake.math import RigidTransform
+
         try:
+            for p_BS, radius in held.spheres:
+                r = max(float(radius) + float(held.margin) - padding, 0.0)
+                checker.AddCollisionShapeToBody(self.HELD_GROUP, held.body, Sphere(r), RigidTransform(np.asarray(p_BS, float)))
             yield
         finally:
-            self._held = saved
-
-    def _HeldClear(self, configurations) -> bool:
-        return self._held is None or all(self._held(q) for q in configurations)
+            checker.RemoveAllAddedCollisionShapes(self.HELD_GROUP)
 
     def ConfigFree(self, q_arm, fingers: float) -> bool:
-        return bool(self._active.CheckConfigCollisionFree(self.Full(q_arm, fingers))) and self._HeldClear([q_arm])
+        return bool(self._active.CheckConfigCollisionFree(self.Full(q_arm, fingers)))
 
     def EdgeFree(self, q_a, q_b, fingers: float) -> bool:
-        if not self._active.CheckEdgeCollisionFree(self.Full(q_a, fingers), self.Full(q_b, fingers)):
-            return False
-        if self._held is None:
-            return True
-        return self._HeldClear(Densify(np.stack([q_a, q_b]), self.checker.edge_step_size()))
+        return bool(self._active.CheckEdgeCollisionFree(self.Full(q_a, fingers), self.Full(q_b, fingers)))
 
     def PolylineFree(self, waypoints: np.ndarray, fingers: float) -> bool:
         """Every edge of the polyline [M, n] is free: the configurations the checker's edge
@@ -181,7 +207,7 @@ class StaticChecker:
         waypoints = np.atleast_2d(np.asarray(waypoints, float))
         points = Densify(waypoints, self.checker.edge_step_size()) if len(waypoints) > 1 else waypoints
         free = self._active.CheckConfigsCollisionFree([self.Full(q, fingers) for q in points], Parallelism(1))
-        return bool(all(free)) and self._HeldClear(points)
+        return bool(all(free))
 
     def SplineFree(self, waypoints: np.ndarray, fingers: float) -> bool:
         """The natural cubic spline through the waypoints (what the time parameterisation
@@ -237,16 +263,16 @@ class PathPlanner:
         self.config = config
 
     def Plan(self, q_start, q_goal, *, fingers: float, ignore: Iterable = (), between_fingers: Iterable = (),
-             via: Sequence = (), held_clear: Optional[Callable[[np.ndarray], bool]] = None) -> PathResult:  # fmt: skip
+             via: Sequence = (), held: Optional[HeldShape] = None) -> PathResult:  # fmt: skip
         """A collision-free path from q_start to q_goal [n] (module docstring); `via` adds this
         query's own via configurations [n] (in front of the shelf, for a target) to the
         planner's. A detour within `VIA_GOOD_ENOUGH` of the straight edge's travel time is
-        taken without the searches. `held_clear(q) -> bool` is a further check of every
-        configuration tested (`StaticChecker.Holding`)."""
+        taken without the searches. `held` is a carried object every check includes
+        (`StaticChecker.Holding`)."""
         t0 = time.perf_counter()
         q_start, q_goal = np.asarray(q_start, float), np.asarray(q_goal, float)
         st = self.static
-        with st.Ignoring(ignore, between_fingers), st.Holding(held_clear):
+        with st.Ignoring(ignore, between_fingers), st.Holding(held):
             if not st.ConfigFree(q_goal, fingers):
                 return PathResult(None, "goal_in_collision", 1e3 * (time.perf_counter() - t0))
             start_free = st.ConfigFree(q_start, fingers)

@@ -16,7 +16,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
-from hrc_planner.planning.paths import PathPlanner
+from hrc_planner.planning.paths import HeldShape, PathPlanner
 from hrc_planner.planning.planning_model import PlanningModel
 from hrc_planner.planning.rendezvous import OrderGraspsAwayFrom
 from hrc_planner.planning.settings import PlannerConfig
@@ -206,16 +206,13 @@ class Waypoints:
         """The planning-model bodies of the given mushroom ids."""
         return _Union(self.mushroom_bodies, mushrooms)
 
-    def _HeldClear(self, held_spheres, ignore_geometries, margin: float) -> Callable[[np.ndarray], bool]:
-        """q -> whether the carried mushroom (`held_spheres`: (centre in the grasp frame [3],
-        radius [m]) pairs) keeps `margin` from the scene."""
-        spheres = [(np.asarray(p, dtype=float), float(r)) for p, r in held_spheres]
-        reach = margin + 0.01 + max(r for _, r in spheres)
-
-        def clear(q: np.ndarray) -> bool:
-            return self.model.PointsClearance(q, spheres, ignore_geometries=ignore_geometries, max_distance=reach) >= margin
-
-        return clear
+    def _Held(self, held_spheres, margin: float) -> HeldShape:
+        """The carried mushroom (`held_spheres`: (centre in the grasp frame [3], radius [m])
+        pairs) as spheres on the hand body, to keep `margin` from the scene."""
+        G = self.model.G
+        X_BG = G.GetFixedPoseInBodyFrame()
+        spheres = tuple((X_BG.multiply(np.asarray(p, dtype=float)), float(r)) for p, r in held_spheres)
+        return HeldShape(G.body(), spheres, float(margin))
 
     def Path(self, q_a, q_b, *, fingers: float, removed=(), held=None, between=None, stats=None, via=(),
              held_spheres=None):  # fmt: skip
@@ -236,30 +233,28 @@ class Waypoints:
         """
         ignore = self.Bodies([*removed, held])
         between_fingers = self.Bodies([between])
-        ignore_geometries = self.Geometries([*removed, held])
         tries = [None]
         if held_spheres:
             padding = self.model.path_config.padding
-            tries = [self._HeldClear(held_spheres, ignore_geometries, padding),
-                     self._HeldClear(held_spheres, ignore_geometries, 0.0), None]  # fmt: skip
+            tries = [self._Held(held_spheres, padding), self._Held(held_spheres, 0.0), None]
         ms = 0.0
-        for clear in tries:
+        for shape in tries:
             result = self.paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore, between_fingers=between_fingers,
-                                     via=via, held_clear=clear)  # fmt: skip
+                                     via=via, held=shape)  # fmt: skip
             if result.waypoints is None and result.method == "start_in_collision":
                 # Inside the padding (at a grasp, by a bag): a path planned against the scene
                 # itself, the straight edge first when that touches nothing (the QP's hard
                 # static rows keep the margin again once out). Without this a carry could wait
                 # for as long as the neighbour stays on its bag (19 s, seed 8).
                 unpadded = self.unpadded_paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore,
-                                                    between_fingers=between_fingers, via=via, held_clear=clear)  # fmt: skip
+                                                    between_fingers=between_fingers, via=via, held=shape)  # fmt: skip
                 result.ms += unpadded.ms
                 if unpadded.waypoints is not None:
                     result.waypoints, result.method = unpadded.waypoints, f"{unpadded.method}_from_padding"
             ms += result.ms
             if result.waypoints is not None:
                 break
-            _log.debug("path with the carried mushroom %s: %s", "kept clear" if clear is not None else "ignored", result.method)
+            _log.debug("path with the carried mushroom %s: %s", "kept clear" if shape is not None else "ignored", result.method)
         result.ms = ms
         if stats is not None:
             stats.path_queries += 1
