@@ -187,13 +187,14 @@ class StaticChecker:
         from pydrake.geometry import Sphere
         from pydrake.math import RigidTransform
 
+        group = f"{self.HELD_GROUP}{len(checker.GetAllAddedCollisionShapes())}"  # nested blocks: their own
         try:
             for p_BS, radius in held.spheres:
                 r = max(float(radius) + float(held.margin) - padding, 0.0)
-                checker.AddCollisionShapeToBody(self.HELD_GROUP, held.body, Sphere(r), RigidTransform(np.asarray(p_BS, float)))
+                checker.AddCollisionShapeToBody(group, held.body, Sphere(r), RigidTransform(np.asarray(p_BS, float)))
             yield
         finally:
-            checker.RemoveAllAddedCollisionShapes(self.HELD_GROUP)
+            checker.RemoveAllAddedCollisionShapes(group)
 
     def ConfigFree(self, q_arm, fingers: float) -> bool:
         return bool(self._active.CheckConfigCollisionFree(self.Full(q_arm, fingers)))
