@@ -41,7 +41,7 @@ def test_a_mushrooms_grasp_plan_does_not_depend_on_where_the_last_query_left_the
     that left the planning model's fingers closed or wide open changes nothing. (Seed 14's
     mushroom 3 grows by a bag: with the jaws at its opening the finger bodies are 3.6 mm from the
     bag at the grasp, with them closed 2.5 mm, wide open over 1 cm; it was plannable or not by
-    the planner's history; it is not now: it misses the static margin.)"""
+    the planner's history.)"""
     import numpy as np
 
     from hrc_planner.sim.scenario import SeedScenario
@@ -65,7 +65,7 @@ def test_a_mushrooms_grasp_plan_does_not_depend_on_where_the_last_query_left_the
             found += 1
             np.testing.assert_allclose(plans[0].descend, plans[1].descend, atol=1e-9)
             np.testing.assert_allclose(plans[0].lift, plans[1].lift, atol=1e-9)
-    assert found >= 3
+    assert found == len(mushrooms)  # mushroom 3 too: the jaws keep AT_STIPE_MARGIN from its bag
 
 
 def test_short_run_picks_without_touching_the_operator():

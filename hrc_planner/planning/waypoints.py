@@ -33,6 +33,12 @@ _log = logging.getLogger(__name__)
 # The straight approach's last stretch, as a fraction of the stand-off (27 mm of 90): where the
 # stipe comes between the open pads, at the slow speed; the rest of it at free-space speed.
 STIPE_SEGMENT_FRACTION = 0.3
+# The clearance the IK solutions at the stipe keep from the scene, the jaws at the grasp's
+# opening [m]: the grasp, the straight approach's last stretch and the pull-out's first part.
+# A stipe grows 20-50 mm out of its bag and the grasp point is 62 % up it, so the jaws there are
+# by the bag by nature (3.6 mm from it on one grasp); the QP keeps no static margin there (it
+# keeps to the edge-checked straight line) and the edge checks refuse any contact.
+AT_STIPE_MARGIN = 0.002
 # The hand's clearance to the target's cap (and, but for the pads, its stipe) on the straight
 # approach [m]: the IK's position tolerance (2 mm) and a millimetre more.
 TARGET_MARGIN = 0.003
@@ -375,8 +381,6 @@ class Waypoints:
         # model's last query left them: an IK solution 3.6 mm from a bag with the jaws at the
         # opening passed the margin with the fingers left wide open by an earlier query and
         # failed it with them closed, so a mushroom was plannable or not by the planner's history.
-        # (With 2 mm at the stipe instead of the margin, sweep31, such grasps gave 9 more picks
-        # in 20 runs, and a carry whose wrist turned at 3.5 rad/s slid one stipe out of the pads.)
         fingers = 0.5 * min(opening, 0.08)
 
         def solve(X, seed, margin=s.static_margin, **kwargs):
@@ -395,7 +399,7 @@ class Waypoints:
         R, p, z = X_WG.rotation(), X_WG.translation(), X_WG.rotation().col(2)
         q_grasp = None
         for seed in seeds:
-            q, ok = solve(X_WG, seed, position_tolerance=0.002)
+            q, ok = solve(X_WG, seed, AT_STIPE_MARGIN, position_tolerance=0.002)
             if ok:
                 q_grasp = q
                 break
@@ -405,10 +409,8 @@ class Waypoints:
         descend = []
         for f in (1.0, 0.6, STIPE_SEGMENT_FRACTION, 0.0):
             X = RigidTransform(R, p - f * s.pregrasp_distance * z)
-            q, ok = solve(
-                X, descend[-1] if descend else q_grasp, s.static_margin * (2.0 if f > 0.5 else 1.0),
-                position_tolerance=0.002,
-            )  # fmt: skip
+            margin = 2.0 * s.static_margin if f > 0.5 else s.static_margin if f > STIPE_SEGMENT_FRACTION else AT_STIPE_MARGIN
+            q, ok = solve(X, descend[-1] if descend else q_grasp, margin, position_tolerance=0.002)
             if not ok:
                 return None, False
             descend.append(q)
@@ -418,9 +420,9 @@ class Waypoints:
             # First straight along the stipe with the hand's orientation held (the stipe breaks
             # away in the first millimetres of the pull: a sideways or turning pull while it is
             # still on its bag would press it into one pad), then up and out with the stipe free.
-            for offset, tolerance in ((0.5 * s.lift_distance * out, 0.02),
-                                      (s.lift_distance * out + np.array([0.0, 0.0, 0.03]), 0.15)):  # fmt: skip
-                q, ok = solve(RigidTransform(R, p + offset), lift[-1], angle_tolerance=tolerance)
+            for offset, tolerance, margin in ((0.5 * s.lift_distance * out, 0.02, AT_STIPE_MARGIN),
+                                              (s.lift_distance * out + np.array([0.0, 0.0, 0.03]), 0.15, s.static_margin)):  # fmt: skip
+                q, ok = solve(RigidTransform(R, p + offset), lift[-1], margin, angle_tolerance=tolerance)
                 if not ok:
                     return None, False
                 lift.append(q)
