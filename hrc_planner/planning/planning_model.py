@@ -298,7 +298,6 @@ class PlanningModel:
         free_yaw: bool = False,
         min_distance: float | None = None,
         ignore_geometries=(),
-        fingers: float | None = None,
     ) -> tuple[np.ndarray, bool]:
         """Arm configuration placing G at X_WG, near q_seed, collision-free with the scene.
 
@@ -308,8 +307,6 @@ class PlanningModel:
                 None to skip the collision constraint.
             ignore_geometries: geometries left out of the collision constraint for this solve
                 (the mushroom being grasped, those picked already).
-            fingers: each finger's position [m] during the solve (the collision constraint
-                sees them); None: as the model last had them.
         Returns:
             (q_arm [n], success).
         """
@@ -332,8 +329,6 @@ class PlanningModel:
         prog = ik.get_mutable_prog()
         q_full_seed = plant.GetPositions(self.plant_context).copy()
         q_full_seed[self.q_indices] = q_seed
-        if fingers is not None:
-            q_full_seed[self._finger_q] = fingers
         # Fingers and any other joints stay where they are.
         others = np.setdiff1d(np.arange(plant.num_positions()), self.q_indices)
         for i in others:

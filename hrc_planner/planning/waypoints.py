@@ -33,12 +33,6 @@ _log = logging.getLogger(__name__)
 # The straight approach's last stretch, as a fraction of the stand-off (27 mm of 90): where the
 # stipe comes between the open pads, at the slow speed; the rest of it at free-space speed.
 STIPE_SEGMENT_FRACTION = 0.3
-# The clearance the IK solutions at the stipe keep from the scene, the jaws at the grasp's
-# opening [m]: the grasp, the straight approach's last stretch and the pull-out's first part.
-# A stipe grows 20-50 mm out of its bag and the grasp point is 62 % up it, so the jaws there are
-# by the bag by nature (3.6 mm from it on one grasp); the QP keeps no static margin there (it
-# keeps to the edge-checked straight line) and the edge checks refuse any contact.
-AT_STIPE_MARGIN = 0.002
 # The hand's clearance to the target's cap (and, but for the pads, its stipe) on the straight
 # approach [m]: the IK's position tolerance (2 mm) and a millimetre more.
 TARGET_MARGIN = 0.003
@@ -377,29 +371,24 @@ class Waypoints:
         model = self.model
         extra = dict(free_yaw=True, angle_tolerance=0.05) if free_yaw else {}
         ignore = self.Geometries([target, *removed])
-        # The jaws as the edge checks have them (pre-set to the grasp's opening), not as the
-        # model's last query left them: an IK solution 3.6 mm from a bag with the jaws at the
-        # opening passed the margin with the fingers left wide open by an earlier query and
-        # failed it with them closed, so a mushroom was plannable or not by the planner's history.
-        fingers = 0.5 * min(opening, 0.08)
 
         def solve(X, seed, margin=s.static_margin, **kwargs):
             kwargs = {**kwargs, **extra} if free_yaw else kwargs
-            q, ok = model.SolveIK(X, seed, fingers=fingers, **kwargs)
+            q, ok = model.SolveIK(X, seed, **kwargs)
             if not ok:
                 return q, False
-            d = model.MinDistance(q, ignore_geometries=ignore, fingers=fingers)
+            d = model.MinDistance(q, ignore_geometries=ignore)
             if d >= margin:
                 return q, True
             if d < -0.03:
                 return q, False
-            q, ok = model.SolveIK(X, q, min_distance=margin, ignore_geometries=ignore, fingers=fingers, **kwargs)
-            return q, ok and model.MinDistance(q, ignore_geometries=ignore, fingers=fingers) >= margin - 1e-4
+            q, ok = model.SolveIK(X, q, min_distance=margin, ignore_geometries=ignore, **kwargs)
+            return q, ok and model.MinDistance(q, ignore_geometries=ignore) >= margin - 1e-4
 
         R, p, z = X_WG.rotation(), X_WG.translation(), X_WG.rotation().col(2)
         q_grasp = None
         for seed in seeds:
-            q, ok = solve(X_WG, seed, AT_STIPE_MARGIN, position_tolerance=0.002)
+            q, ok = solve(X_WG, seed, position_tolerance=0.002)
             if ok:
                 q_grasp = q
                 break
@@ -409,8 +398,10 @@ class Waypoints:
         descend = []
         for f in (1.0, 0.6, STIPE_SEGMENT_FRACTION, 0.0):
             X = RigidTransform(R, p - f * s.pregrasp_distance * z)
-            margin = 2.0 * s.static_margin if f > 0.5 else s.static_margin if f > STIPE_SEGMENT_FRACTION else AT_STIPE_MARGIN
-            q, ok = solve(X, descend[-1] if descend else q_grasp, margin, position_tolerance=0.002)
+            q, ok = solve(
+                X, descend[-1] if descend else q_grasp, s.static_margin * (2.0 if f > 0.5 else 1.0),
+                position_tolerance=0.002,
+            )  # fmt: skip
             if not ok:
                 return None, False
             descend.append(q)
@@ -420,9 +411,9 @@ class Waypoints:
             # First straight along the stipe with the hand's orientation held (the stipe breaks
             # away in the first millimetres of the pull: a sideways or turning pull while it is
             # still on its bag would press it into one pad), then up and out with the stipe free.
-            for offset, tolerance, margin in ((0.5 * s.lift_distance * out, 0.02, AT_STIPE_MARGIN),
-                                              (s.lift_distance * out + np.array([0.0, 0.0, 0.03]), 0.15, s.static_margin)):  # fmt: skip
-                q, ok = solve(RigidTransform(R, p + offset), lift[-1], margin, angle_tolerance=tolerance)
+            for offset, tolerance in ((0.5 * s.lift_distance * out, 0.02),
+                                      (s.lift_distance * out + np.array([0.0, 0.0, 0.03]), 0.15)):  # fmt: skip
+                q, ok = solve(RigidTransform(R, p + offset), lift[-1], angle_tolerance=tolerance)
                 if not ok:
                     return None, False
                 lift.append(q)
@@ -457,18 +448,17 @@ class Waypoints:
 
         return sorted(candidates, key=key)
 
-    def _Stages(self, q: np.ndarray, ignore, fingers: float) -> tuple:
+    def _Stages(self, q: np.ndarray, ignore) -> tuple:
         """The arm at q moved away from the shelf, its hand's orientation kept: back along the
         approach axis and straight up, by each of `STAGE_DISTANCES_M`; the IK solutions that
-        keep twice the static margin from the scene, each finger at `fingers` [m]."""
+        keep twice the static margin from the scene."""
         X = self.model.X_WG(q)
         out = []
         for direction in (-X.rotation().col(2), np.array([0.0, 0.0, 1.0])):
             for distance in STAGE_DISTANCES_M:
                 X_stage = RigidTransform(X.rotation(), X.translation() + distance * direction)
                 q_stage, ok = self.model.SolveIK(X_stage, q, position_tolerance=0.005, angle_tolerance=0.1)
-                clearance = self.model.MinDistance(q_stage, ignore_geometries=ignore, fingers=fingers)
-                if ok and clearance >= 2.0 * self.settings.static_margin:
+                if ok and self.model.MinDistance(q_stage, ignore_geometries=ignore) >= 2.0 * self.settings.static_margin:
                     out.append(q_stage)
         return tuple(out)
 
@@ -476,9 +466,8 @@ class Waypoints:
         """`plan` with its via configurations away from the shelf (`TargetPlan.stages_in`,
         `stages_out`)."""
         ignore = self.Geometries([target, *removed])
-        fingers = 0.5 * min(plan.opening, 0.08)  # as the paths through them are checked (at most)
-        return dataclasses.replace(plan, stages_in=self._Stages(plan.q_pre, ignore, fingers),
-                                   stages_out=self._Stages(plan.lift[-1], ignore, fingers))  # fmt: skip
+        return dataclasses.replace(plan, stages_in=self._Stages(plan.q_pre, ignore),
+                                   stages_out=self._Stages(plan.lift[-1], ignore))  # fmt: skip
 
     def TravelTime(self, q_a: np.ndarray, q_b: np.ndarray) -> float:
         """A lower bound on the time from q_a to q_b at the joints' speed limits [s]."""
