@@ -516,3 +516,46 @@ def test_a_timed_phase_ends_on_the_tick_its_time_is_up_despite_rounding():
     st = PlannerState(mode=Mode.RELEASE, target=0, mode_start=0.4)
     StepTask(core, st, Obs(0.7, q, [HELD]), q)
     assert st.mode == Mode.IDLE
+
+
+def test_out_of_the_crate_straight_up_first_even_when_a_target_is_chosen_on_the_way():
+    """After a release in the crate the arm rises straight to the pose over it (a leg of its own,
+    ending there), and a target chosen halfway up does not cut the leg short: the approach's
+    path starts over the crate, not among the mushrooms lying in it."""
+    q_over, q_low = np.full(N, -0.5), np.full(N, -0.6)
+
+    class OverTheCrate(FakeCore):
+        def ReleasePose(self, st, obs, q_cmd):
+            return q_over, q_low
+
+    strategy = Chooses(0, Waypoint())
+    core = OverTheCrate(PlannerConfig(release_time_s=0.5), strategy)
+    st = PlannerState(mode=Mode.CARRY, target=0, target_plan=Waypoint(), gripper=(1.0, 0.03, 10.0))
+    q = Q_DROP.copy()
+    st.reference, st.tau = Line([q, q]), 1e-3
+    StepTask(core, st, Obs(0.0, q, [HELD]), q)
+    assert st.mode == Mode.LOWER
+    q = Finish(st)
+    np.testing.assert_allclose(q, q_low)
+    StepTask(core, st, Obs(1.0, q, [HELD]), q)
+    assert st.mode == Mode.RELEASE
+    strategy.plan = None  # nothing to pick yet
+    StepTask(core, st, Obs(1.6, q, [MushroomStatus.IN_CRATE]), q)
+    assert st.mode == Mode.IDLE
+    np.testing.assert_allclose(st.reference.value(0.0), q_low)
+    np.testing.assert_allclose(st.reference.value(st.reference.duration), q_over)  # straight up, alone
+    n_paths = len(core.waypoints.paths)
+    st.tau = 0.5 * st.reference.duration
+    q = st.reference.value(st.tau)  # halfway up: a target comes free
+    strategy.target, strategy.plan = 1, Waypoint(q_pre=0.3)
+    status = [MushroomStatus.IN_CRATE, ON_BAG]
+    StepTask(core, st, Obs(1.8, q, status), q)
+    assert st.mode == Mode.APPROACH and st.target == 1
+    np.testing.assert_allclose(st.reference.value(0.0), q)
+    np.testing.assert_allclose(st.reference.value(st.reference.duration), q_over)  # the leg goes on
+    assert len(core.waypoints.paths) == n_paths  # no path planned from inside the crate
+    q = Finish(st)
+    StepTask(core, st, Obs(2.0, q, status), q)
+    assert st.mode == Mode.APPROACH and st.exit_via is None  # at the leg's end: still approaching
+    np.testing.assert_allclose(core.waypoints.paths[-1][0], q_over)  # its path from over the crate
+    np.testing.assert_allclose(st.reference.value(st.reference.duration), np.full(N, 0.3))

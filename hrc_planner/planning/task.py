@@ -2,8 +2,9 @@
 
 APPROACH goes to the pre-grasp, DESCEND straight in along the grasp's approach axis, GRIP
 closes with the force setpoint, DETACH pulls out along the stipe, CARRY goes to the crate,
-RELEASE opens. RETREAT backs out to the pre-grasp and to the hub over the crate when a target
-is given up (the operator claims it, the gripper missed, the plan stalls); IDLE without a target
+RELEASE opens; the phase after it leaves the crate straight up the way LOWER came down (a
+leg of its own, finished even where the phase changes during it). RETREAT backs out to the
+pre-grasp and to the hub over the crate when a target is given up (the operator claims it, the gripper missed, the plan stalls); IDLE without a target
 waits at the hub, on the robot's side of the workcell, away from the operator's reach. The collaboration strategy
 (planning/strategies.py) picks the target and decides the mode-specific transitions.
 
@@ -30,6 +31,8 @@ TIME_TOLERANCE_S = 1e-6
 _MOVING = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT)
 # Phases with the jaws at a stipe still on its bag.
 _AT_GRASP = (Mode.DESCEND, Mode.GRIP, Mode.DETACH)
+# The phases that may follow a release in the crate, which start with the exit leg.
+_AFTER_RELEASE = (Mode.APPROACH, Mode.RETREAT, Mode.IDLE)
 # Free-space phases, whose paths the path layer plans (and plans again after a static stop).
 _FREE_SPACE = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT, Mode.IDLE)
 # A reference that starts this far from the commanded arm [rad] was not planned from there.
@@ -74,14 +77,16 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     # Between picks the arm waits at its hub over the crate, out of the operator's way.
     park = wp.q_hub
     open_fingers = 0.5 * min(st.gripper[1], 0.08)
-    prefix, start = [], q_cmd
-    if st.exit_via is not None and st.mode in (Mode.APPROACH, Mode.RETREAT, Mode.IDLE):
-        prefix, start = [q_cmd], st.exit_via  # out of the crate the way it came in: straight up
-        st.exit_via = None
+    start = q_cmd
+    if st.exit_via is not None and st.mode in _AFTER_RELEASE:
+        # Out of the crate the way it came in, straight up, as a leg of its own that ends at
+        # rest: a spline through it and the path beyond would swing sideways through the
+        # mushrooms lying there, which no check sees (`StepTask` plans on from its end).
+        st.exit_leg = wp.Reference(np.vstack([q_cmd, st.exit_via]))
+        return st.exit_leg
 
     def path(q_goal, **kwargs) -> Optional[np.ndarray]:
-        waypoints = wp.Path(start, q_goal, removed=st.removed, stats=st.diagnostics, **kwargs)
-        return None if waypoints is None else np.vstack([*prefix, waypoints])
+        return wp.Path(start, q_goal, removed=st.removed, stats=st.diagnostics, **kwargs)
 
     if st.mode == Mode.APPROACH and tp is not None:
         # The jaws widen to the grasp's opening on the way (StepTask): checked at the wider.
@@ -102,10 +107,9 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
         # rest at the release height).
         return wp.HeldReference(np.vstack([q_cmd, st.lower_to]), core.CarryAcceleration(st.target))
     if st.mode == Mode.IDLE and wp.TravelTime(start, park) <= PARK_TOLERANCE_S:
-        # Near the hub already (out of the crate after a release): wait there.
-        return wp.Reference(np.vstack([q_cmd, start])) if prefix else None
+        return None  # near the hub already (out of the crate after a release): wait there
     if st.mode in (Mode.RETREAT, Mode.IDLE):
-        out = [*prefix, start]
+        out = [start]
         if tp is not None and st.mode == Mode.RETREAT:
             # Out the way it came in: back along the pull-out and the approach.
             if np.linalg.norm(q_cmd - tp.descend[-1]) < 0.05:
@@ -183,6 +187,10 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         not strategy.meets_operator or np.linalg.norm(q_cmd - st.reference.value(st.reference.duration)) < 0.01
     )
     error = np.linalg.norm(obs.q - q_cmd)
+    if done and st.exit_leg is not None and st.reference is st.exit_leg:
+        # Out of the crate (the exit leg's end, whichever of these phases started it): the
+        # phase's own reference from here. A phase entered during the leg finishes it first.
+        st.exit_via, st.exit_leg, st.reference, done, at_end = None, None, None, False, False
     stalled = (st.reference is not None or st.mode in _MOVING) and t - st.last_progress > s.stall_timeout_s
 
     def give_up(failed: bool, keep_plan: bool = False):
