@@ -200,6 +200,34 @@ def test_once_the_stipe_is_off_the_grip_eases_to_the_carry_force():
     assert st2.gripper[2] == 9.0
 
 
+def test_the_pull_out_is_straight_along_the_stipe_then_up_and_out_as_two_legs():
+    """The pull-out's first stretch (along the stipe, where it breaks away) is a slow straight leg
+    of its own ending at the first lift pose; then a free-space leg up and out; only after both
+    does the carry start (one spline through both bent the first stretch off its line)."""
+    pre = np.full(N, 0.3)
+    grasp = pre + 0.1
+    lift = np.stack([grasp, grasp + 0.02, grasp + 0.08])
+    plan = TargetPlan(pre, np.stack([pre, grasp]), lift, 0.03, X_WG=None, descend_s=0.1)
+    core = FakeCore(PlannerConfig(grip_time_s=0.4), Chooses(0, plan))
+    st = PlannerState(mode=Mode.GRIP, target=0, target_plan=plan, mode_start=0.0, gripper=(1.0, 0.03, 9.0))
+    q = grasp.copy()
+    StepTask(core, st, Obs(0.45, q, [ON_BAG]), q)
+    assert st.mode == Mode.DETACH
+    waypoints, kind = core.waypoints.references[-1]
+    assert kind == "pull_out" and len(waypoints) == 2  # slow, straight
+    np.testing.assert_allclose(waypoints[-1], lift[1])
+    q = Finish(st)
+    StepTask(core, st, Obs(0.8, q, [HELD]), q)
+    assert st.mode == Mode.DETACH  # the first leg done: on, up and out
+    waypoints, kind = core.waypoints.references[-1]
+    assert kind is False and len(waypoints) == 2  # at the free-space speeds
+    np.testing.assert_allclose(waypoints[0], lift[1])
+    np.testing.assert_allclose(waypoints[-1], lift[2])
+    q = Finish(st)
+    StepTask(core, st, Obs(1.0, q, [HELD]), q)
+    assert st.mode == Mode.CARRY
+
+
 def test_closing_on_nothing_gives_the_target_up_and_marks_it_failed():
     core = FakeCore(PlannerConfig(), Chooses(0, Waypoint()))
     st = PlannerState(mode=Mode.GRIP, target=0, target_plan=Waypoint(), mode_start=0.0)

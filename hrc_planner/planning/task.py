@@ -95,6 +95,15 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     if st.mode == Mode.DESCEND and tp is not None:
         return wp.DescendReference(np.vstack([q_cmd, tp.descend[1:]]))
     if st.mode == Mode.DETACH and tp is not None:
+        # Straight along the stipe while it breaks away, slowly, as a leg of its own; then up and
+        # out. One spline through both bent the first stretch back along the approach axis
+        # (`default` seed 17: 16 mm back, 12 mm toward the bag, the stipe dragged 10 mm along the
+        # pads to their ends, and worked out of them in the carry).
+        if st.pulled:
+            return wp.Reference(np.vstack([q_cmd, tp.lift[2:]]))
+        if len(tp.lift) > 2:
+            st.pull_leg = wp.PullOutReference(np.vstack([q_cmd, tp.lift[1]]))
+            return st.pull_leg
         return wp.PullOutReference(np.vstack([q_cmd, tp.lift[1:]]))
     if st.mode == Mode.CARRY:
         # To the drop pose with the wrist turned the way it is (the jaws and the crate are symmetric).
@@ -187,6 +196,9 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         not strategy.meets_operator or np.linalg.norm(q_cmd - st.reference.value(st.reference.duration)) < 0.01
     )
     error = np.linalg.norm(obs.q - q_cmd)
+    if done and st.mode == Mode.DETACH and st.pull_leg is not None and st.reference is st.pull_leg:
+        # Along the stipe to the first lift pose: up and out from there (`PhaseReference`).
+        st.pulled, st.pull_leg, st.reference, done = True, None, None, False
     if done and st.exit_leg is not None and st.reference is st.exit_leg:
         # Out of the crate (the exit leg's end, whichever of these phases started it): the
         # phase's own reference from here. A phase entered during the leg finishes it first.
@@ -237,6 +249,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         else:
             if strategy.after_grip == Mode.DETACH:
                 st.detach_request = target
+            st.pulled, st.pull_leg = False, None
             SetMode(st, strategy.after_grip, t)
     elif st.mode == Mode.DETACH and done:
         if status[target] == MushroomStatus.HELD_BY_ROBOT:

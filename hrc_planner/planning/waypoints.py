@@ -312,15 +312,15 @@ class Waypoints:
 
     def _EdgesFree(self, descend, lift, opening, target, removed) -> bool:
         """The straight approach (the target's stipe allowed between the pads) and the pull-out
-        (the target in the hand) touch nothing, edge by edge along the splines that will be
-        followed."""
+        (the target in the hand) touch nothing, edge by edge along what will be followed: the
+        approach's spline, the pull-out's straight legs (planning/task.py)."""
         contact = self.model.contact
         fingers = 0.5 * min(opening, 0.08)
         with contact.Ignoring(self.Bodies(removed), self.Bodies([target])):
             if not contact.SplineFree(descend, fingers):
                 return False
         with contact.Ignoring(self.Bodies([*removed, target])):
-            return len(lift) < 2 or contact.SplineFree(lift, fingers)
+            return len(lift) < 2 or contact.PolylineFree(lift, fingers)
 
     def _ClearOfTarget(self, descend: np.ndarray, opening: float, target: Optional[int]) -> bool:
         """Along the straight approach's spline, jaws open at `opening`, the hand keeps
