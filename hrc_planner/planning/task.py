@@ -78,16 +78,15 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
     # Between picks the arm waits at its hub over the crate, out of the operator's way.
     park = wp.q_hub
     open_fingers = 0.5 * min(st.gripper[1], 0.08)
-    start = q_cmd
     if st.exit_via is not None and st.mode in _AFTER_RELEASE:
         # Out of the crate the way it came in, straight up, as a leg of its own that ends at
         # rest: a spline through it and the path beyond would swing sideways through the
         # mushrooms lying there, which no check sees (`StepTask` plans on from its end).
-        st.exit_leg = wp.Reference(np.vstack([q_cmd, st.exit_via]))
-        return st.exit_leg
+        st.leg = wp.Reference(np.vstack([q_cmd, st.exit_via]))
+        return st.leg
 
     def path(q_goal, **kwargs) -> Optional[np.ndarray]:
-        return wp.Path(start, q_goal, removed=st.removed, stats=st.diagnostics, **kwargs)
+        return wp.Path(q_cmd, q_goal, removed=st.removed, stats=st.diagnostics, **kwargs)
 
     if st.mode == Mode.APPROACH and tp is not None:
         # The jaws widen to the grasp's opening on the way (StepTask): checked at the wider.
@@ -103,12 +102,12 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
         if st.pulled:
             return wp.Reference(np.vstack([q_cmd, tp.lift[2:]]))
         if len(tp.lift) > 2:
-            st.pull_leg = wp.PullOutReference(np.vstack([q_cmd, tp.lift[1]]))
-            return st.pull_leg
+            st.leg = wp.PullOutReference(np.vstack([q_cmd, tp.lift[1]]))
+            return st.leg
         return wp.PullOutReference(np.vstack([q_cmd, tp.lift[1:]]))
     if st.mode == Mode.CARRY:
         # To the drop pose with the wrist turned the way it is (the jaws and the crate are symmetric).
-        waypoints = path(wp.DropFrom(start), fingers=CLOSED_FINGER, held=st.target, via=() if tp is None else tp.stages_out,
+        waypoints = path(wp.DropFrom(q_cmd), fingers=CLOSED_FINGER, held=st.target, via=() if tp is None else tp.stages_out,
                          held_spheres=st.held_spheres)  # fmt: skip
         return None if waypoints is None else wp.HeldReference(waypoints, core.CarryAcceleration(st.target))
     if st.mode == Mode.LOWER and st.lower_to is not None:
@@ -116,10 +115,10 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
         # checked against the crate, and the mushroom is still in the hand (TOPP-RA brings it to
         # rest at the release height).
         return wp.HeldReference(np.vstack([q_cmd, st.lower_to]), core.CarryAcceleration(st.target))
-    if st.mode == Mode.IDLE and wp.TravelTime(start, park) <= PARK_TOLERANCE_S:
+    if st.mode == Mode.IDLE and wp.TravelTime(q_cmd, park) <= PARK_TOLERANCE_S:
         return None  # near the hub already (out of the crate after a release): wait there
     if st.mode in (Mode.RETREAT, Mode.IDLE):
-        out = [start]
+        out = [q_cmd]
         if tp is not None and st.mode == Mode.RETREAT:
             # Out the way it came in: back along the pull-out and the approach.
             if np.linalg.norm(q_cmd - tp.descend[-1]) < 0.05:
@@ -197,13 +196,15 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         not strategy.meets_operator or np.linalg.norm(q_cmd - st.reference.value(st.reference.duration)) < 0.01
     )
     error = np.linalg.norm(obs.q - q_cmd)
-    if done and st.mode == Mode.DETACH and st.pull_leg is not None and st.reference is st.pull_leg:
-        # Along the stipe to the first lift pose: up and out from there (`PhaseReference`).
-        st.pulled, st.pull_leg, st.reference, done = True, None, None, False
-    if done and st.exit_leg is not None and st.reference is st.exit_leg:
-        # Out of the crate (the exit leg's end, whichever of these phases started it): the
-        # phase's own reference from here. A phase entered during the leg finishes it first.
-        st.exit_via, st.exit_leg, st.reference, done, at_end = None, None, None, False, False
+    if done and st.leg is not None and st.reference is st.leg:
+        # A phase's first leg done (`PhaseReference`): the pull-out along the stipe, up and out
+        # from there; or out of the crate, whichever of the phases after a release started the
+        # leg (one entered during it finishes it first), the phase's own reference from here.
+        if st.mode == Mode.DETACH:
+            st.pulled = True
+        else:
+            st.exit_via = None
+        st.leg, st.reference, done, at_end = None, None, False, False
     stalled = (st.reference is not None or st.mode in _MOVING) and t - st.last_progress > s.stall_timeout_s
 
     def give_up(failed: bool, keep_plan: bool = False):
@@ -250,7 +251,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         else:
             if strategy.after_grip == Mode.DETACH:
                 st.detach_request = target
-            st.pulled, st.pull_leg = False, None
+            st.pulled, st.leg = False, None
             SetMode(st, strategy.after_grip, t)
     elif st.mode == Mode.DETACH and done:
         if status[target] == MushroomStatus.HELD_BY_ROBOT:

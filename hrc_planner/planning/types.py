@@ -236,10 +236,10 @@ class PlannerState:
     held_spheres: Optional[tuple] = None
     lower_to: Optional[np.ndarray] = None  # LOWER's end: the release pose in the crate [n]
     exit_via: Optional[np.ndarray] = None  # leave the crate straight up to here first [n]
-    exit_leg: Optional[TimedTrajectory] = None  # the reference that does (planning/task.py)
-    # DETACH: the pull-out's first leg (straight along the stipe), and whether it is done.
-    pull_leg: Optional[TimedTrajectory] = None
-    pulled: bool = False
+    # The reference when it is only its phase's first leg, which ends at rest (planning/task.py):
+    # out of the crate to `exit_via`, or the pull-out's stretch along the stipe.
+    leg: Optional[TimedTrajectory] = None
+    pulled: bool = False  # DETACH: the stretch along the stipe is done
     # A target given up with the pads on its stipe: the jaws open first, the arm holds until then [s].
     open_until: float = -np.inf
     # Mushrooms out of the planning scene (no longer on their bags) [ids].
