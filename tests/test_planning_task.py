@@ -35,6 +35,10 @@ class Line:
     def velocity(self, t):
         return np.zeros(N)
 
+    def sample(self, times):
+        q = np.stack([self.value(t) for t in np.atleast_1d(times)])
+        return q, np.zeros_like(q)
+
 
 class FakeWaypoints:
     def __init__(self):
@@ -226,6 +230,83 @@ def test_the_pull_out_is_straight_along_the_stipe_then_up_and_out_as_two_legs():
     q = Finish(st)
     StepTask(core, st, Obs(1.0, q, [HELD]), q)
     assert st.mode == Mode.CARRY
+
+
+def test_a_phase_ending_before_the_next_tick_hands_over_on_this_one():
+    """A reference with less than a tick left: the next phase starts on this tick (not the next),
+    its reference the old one's rest joined to one planned from the old one's end; for the
+    approach (to the descend) and the pull-out (up and out, then the carry). The grip and the
+    release wait for the arm at rest."""
+    pre = np.full(N, 0.3)
+    grasp = pre + 0.1
+    lift = np.stack([grasp, grasp + 0.02, grasp + 0.08])
+    plan = TargetPlan(pre, np.stack([pre, grasp]), lift, 0.03, X_WG=None, descend_s=0.1)
+    core = FakeCore(PlannerConfig(rate_hz=10.0), Chooses(0, plan))
+    st = PlannerState(mode=Mode.APPROACH, target=0, target_plan=plan, gripper=(0.0, 0.03, 0.0))
+    st.reference = Line([plan.q_pre - 0.2, plan.q_pre])
+    st.tau = st.reference.duration - 0.06  # 0.06 s left, a tick is 0.1 s
+    q = st.reference.value(st.tau)
+    StepTask(core, st, Obs(1.0, q, [ON_BAG]), q)
+    assert st.mode == Mode.DESCEND and st.tau == 0.0
+    np.testing.assert_allclose(st.reference.value(0.0), q)  # the approach's rest first
+    np.testing.assert_allclose(st.reference.value(0.06), plan.q_pre, atol=1e-9)
+    np.testing.assert_allclose(st.reference.value(st.reference.duration), plan.descend[-1])
+    np.testing.assert_allclose(core.waypoints.references[-1][0][0], plan.q_pre)  # planned from its end
+    # The descend does not hand over early: the jaws close on a stipe at rest between them.
+    st.tau = st.reference.duration - 0.06
+    q = st.reference.value(st.tau)
+    StepTask(core, st, Obs(1.5, q, [ON_BAG]), q)
+    assert st.mode == Mode.DESCEND
+    q = Finish(st)
+    StepTask(core, st, Obs(1.6, q, [ON_BAG]), q)
+    assert st.mode == Mode.GRIP
+    # The pull-out's legs and the carry after it: each joined on the tick the last one ends.
+    StepTask(core, st, Obs(2.0, q, [ON_BAG]), q)
+    assert st.mode == Mode.DETACH
+    st.tau = st.reference.duration - 0.05
+    q = st.reference.value(st.tau)
+    StepTask(core, st, Obs(2.3, q, [HELD]), q)
+    assert st.mode == Mode.DETACH and st.pulled  # up and out, from the end of the first leg
+    np.testing.assert_allclose(core.waypoints.references[-1][0][0], lift[1])
+    np.testing.assert_allclose(st.reference.value(st.reference.duration), lift[2])
+    st.tau = st.reference.duration - 0.05
+    q = st.reference.value(st.tau)
+    StepTask(core, st, Obs(2.5, q, [HELD]), q)
+    assert st.mode == Mode.CARRY
+    np.testing.assert_allclose(st.reference.value(0.0), q)
+    np.testing.assert_allclose(core.waypoints.paths[-1][0], plan.lift[-1])  # the carry planned from there
+    np.testing.assert_allclose(st.reference.value(st.reference.duration), Q_DROP)
+    # Not yet ending: nothing changes.
+    st.tau = 0.0
+    StepTask(core, st, Obs(2.6, q, [HELD]), q)
+    assert st.mode == Mode.CARRY
+    # Ending, with no lowering to join (let go where it is): the jaws open only at rest.
+    st.tau = st.reference.duration - 0.05
+    q = st.reference.value(st.tau)
+    StepTask(core, st, Obs(3.0, q, [HELD]), q)
+    assert st.mode == Mode.CARRY
+    q = Finish(st)
+    StepTask(core, st, Obs(3.1, q, [HELD]), q)
+    assert st.mode == Mode.RELEASE
+    # Over a crate the lowering is joined on, planned from the carry's end.
+    q_over, q_low = Q_DROP.copy(), Q_DROP - 0.1
+    ends = []
+
+    class OverTheCrate(FakeCore):
+        def ReleasePose(self, st, obs, q_cmd):
+            ends.append(np.array(q_cmd))
+            return q_over, q_low
+
+    core = OverTheCrate(PlannerConfig(rate_hz=10.0), Chooses(0, plan))
+    st = PlannerState(mode=Mode.CARRY, target=0, target_plan=plan, gripper=(1.0, 0.03, 9.0))
+    st.reference = Line([Q_DROP + 0.2, Q_DROP])
+    st.tau = st.reference.duration - 0.05
+    q = st.reference.value(st.tau)
+    StepTask(core, st, Obs(4.0, q, [HELD]), q)
+    assert st.mode == Mode.LOWER and st.gripper[0] == 1.0
+    np.testing.assert_allclose(ends[-1], Q_DROP)
+    np.testing.assert_allclose(st.reference.value(0.0), q)
+    np.testing.assert_allclose(st.reference.value(st.reference.duration), q_low)
 
 
 def test_closing_on_nothing_gives_the_target_up_and_marks_it_failed():

@@ -7,6 +7,7 @@ import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
 from hrc_planner.planning.timing import (
+    JoinedReference,
     MakeTimingConfig,
     PANDA_ACCELERATION_LIMITS,
     PANDA_VELOCITY_LIMITS,
@@ -192,6 +193,34 @@ def test_outside_the_span_the_trajectory_holds_at_rest():
     np.testing.assert_array_equal(tt.acceleration(-1.0), 0.0)
     with pytest.raises(ValueError, match="sample times"):
         tt.sample([0.0, np.nan])
+
+
+def test_a_joined_reference_runs_the_first_to_its_end_then_the_second():
+    """From `offset` the first reference's rest, then the second from where the first ends: the
+    positions those of each at the shifted times, at rest at the split, one sample call the
+    same as one at a time; a second that starts elsewhere is refused."""
+    wp = _RandomWaypoints(5, k=3)
+    first = TimeParameterizePath(wp, TimingConfig())
+    second = TimeParameterizePath(np.vstack([wp[-1], wp[-1] + 0.3]), TimingConfig())
+    offset = 0.7 * first.duration
+    joined = JoinedReference(first, offset, second)
+    split = first.duration - offset
+    assert joined.duration == pytest.approx(split + second.duration)
+    np.testing.assert_allclose(joined.value(0.0), first.value(offset), atol=1e-12)
+    np.testing.assert_allclose(joined.value(0.5 * split), first.value(offset + 0.5 * split), atol=1e-12)
+    np.testing.assert_allclose(joined.value(split), wp[-1], atol=1e-9)
+    np.testing.assert_allclose(joined.velocity(split - 1e-9), 0.0, atol=1e-4)
+    np.testing.assert_allclose(joined.value(split + 0.5 * second.duration), second.value(0.5 * second.duration))
+    np.testing.assert_allclose(joined.value(joined.duration + 1.0), wp[-1] + 0.3, atol=1e-9)
+    times = np.linspace(-0.1, joined.duration + 0.1, 23)
+    q, qd = joined.sample(times)
+    np.testing.assert_allclose(q, np.stack([joined.value(t) for t in times]))
+    np.testing.assert_allclose(qd, np.stack([joined.velocity(t) for t in times]))
+    np.testing.assert_allclose(joined.sample_positions(times), q)
+    with pytest.raises(ValueError, match="starts"):
+        JoinedReference(first, offset, TimeParameterizePath(np.vstack([wp[0], wp[1]]), TimingConfig()))
+    with pytest.raises(ValueError, match="offset"):
+        JoinedReference(first, first.duration + 1.0, second)
 
 
 def test_config_loads_from_yaml():

@@ -230,7 +230,7 @@ class PlannerCore:
                            np.asarray(obs.q, dtype=float), X_WGrasp)  # fmt: skip
 
     def ReleasePose(self, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Optional[tuple]:
-        """(q_over, q_low) [n] each: over the crate at `q_cmd`'s height, and straight below it
+        """(q_over, q_low) [n] each: over the crate at `q_cmd`'s height (the carry's end), and straight below it
         the arm configuration at which the carried mushroom's lowest point (its cap centre less
         its radius, from `obs.caps`) is `release_clearance` above the crate's floor or the
         mushrooms already in the crate under it (their tops from `obs.tops`; cap centre plus
@@ -249,7 +249,12 @@ class PlannerCore:
             if m < len(obs.caps) and np.all(obs.caps[m, :2] >= lo[:2]) and np.all(obs.caps[m, :2] <= hi[:2]):
                 top = obs.tops[m] if m < len(obs.tops) else obs.caps[m, 2] + obs.caps[m, 3]
                 lying.append([obs.caps[m, 0], obs.caps[m, 1], float(top), obs.caps[m, 3]])
+        # The cap as measured (the arm at obs.q), where the hand takes it at q_cmd (the carry's
+        # end, which the arm may not have reached yet).
+        cap = np.array(cap, dtype=float)
+        X_now = self.model.X_WG(np.asarray(obs.q, dtype=float))
         X = self.model.X_WG(q_cmd)
+        cap[:3] = X.multiply(X_now.inverse().multiply(cap[:3]))
         # The fingertips stay clear of the floor and the pile too (they may reach lower than the cap).
         tip = self.model.plant.GetFrameByName(PANDA_TCP_FRAME, self.model.robot).CalcPoseInWorld(self.model.plant_context)
         # The carried mushroom is not in the planning scene: its footprint (the cap's disc and

@@ -18,7 +18,7 @@ from typing import Optional
 
 import numpy as np
 
-from hrc_planner.planning.timing import TimedTrajectory
+from hrc_planner.planning.timing import JoinedReference, TimedTrajectory
 from hrc_planner.planning.types import Mode, MushroomStatus, Observation, PlannerState
 
 OPEN = (0.0, 0.08, 0.0)  # gripper command: open wide, no force
@@ -189,6 +189,21 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
     target = st.target
     tp = st.target_plan if target is not None else None
     done = st.reference is not None and st.tau >= st.reference.duration - 1e-6
+    # Ends before the next tick: where the next phase starts from rest at this one's end (free
+    # space, the grasp's approach, the pull-out's legs), it is joined on at once, not a tick
+    # later (`JoinedReference`; 0.05 s on average at each of these ends, measured on `default`).
+    # Meeting modes wait for the meeting pose.
+    ending = done or (
+        st.reference is not None and not strategy.meets_operator
+        and st.reference.duration - st.tau <= 1.0 / s.rate_hz + TIME_TOLERANCE_S
+    )  # fmt: skip
+    join = None  # (reference, tau): the rest the next phase's reference is joined to
+
+    def hand_over():
+        nonlocal join
+        if not done:
+            join = (st.reference, st.tau)
+
     # The commanded arm is at the reference's end (not held short by a constraint). Independent
     # mode starts the next phase from wherever the reference's end left the arm (the next
     # reference starts from there); meeting modes must be at the meeting pose.
@@ -196,7 +211,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         not strategy.meets_operator or np.linalg.norm(q_cmd - st.reference.value(st.reference.duration)) < 0.01
     )
     error = np.linalg.norm(obs.q - q_cmd)
-    if done and st.leg is not None and st.reference is st.leg:
+    if ending and st.leg is not None and st.reference is st.leg:
         # A phase's first leg done (`PhaseReference`): the pull-out along the stipe, up and out
         # from there; or out of the crate, whichever of the phases after a release started the
         # leg (one entered during it finishes it first), the phase's own reference from here.
@@ -204,7 +219,8 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
             st.pulled = True
         else:
             st.exit_via = None
-        st.leg, st.reference, done, at_end = None, None, False, False
+        hand_over()
+        st.leg, st.reference, done, ending, at_end = None, None, False, False, False
     stalled = (st.reference is not None or st.mode in _MOVING) and t - st.last_progress > s.stall_timeout_s
 
     def give_up(failed: bool, keep_plan: bool = False):
@@ -235,7 +251,8 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         give_up(failed=False, keep_plan=keep_plan)  # the operator has it, or the hand left
     elif st.mode in (Mode.APPROACH, Mode.DESCEND, Mode.DETACH) and stalled:
         give_up(failed=True)  # blocked
-    elif st.mode == Mode.APPROACH and at_end and error < 0.01:
+    elif st.mode == Mode.APPROACH and (at_end or (ending and not done)) and error < 0.01:
+        hand_over()
         SetMode(st, Mode.DESCEND, t)
     elif st.mode == Mode.DESCEND and at_end and error < 0.004:
         force = core.grip_forces[target] if core.grip_forces is not None else s.grip_force_n
@@ -253,19 +270,20 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
                 st.detach_request = target
             st.pulled, st.leg = False, None
             SetMode(st, strategy.after_grip, t)
-    elif st.mode == Mode.DETACH and done:
-        if status[target] == MushroomStatus.HELD_BY_ROBOT:
-            st.held_spheres = core.HeldSpheres(obs, target, None if tp is None else tp.X_WG)
-            SetMode(st, Mode.CARRY, t)
-        else:  # pulled out to the end without the stipe breaking away: let go
-            give_up(failed=True)
-    elif st.mode == Mode.CARRY and done and error < 0.02:
-        release = core.ReleasePose(st, obs, q_cmd)
+    elif st.mode == Mode.DETACH and ending and status[target] == MushroomStatus.HELD_BY_ROBOT:
+        st.held_spheres = core.HeldSpheres(obs, target, None if tp is None else tp.X_WG)
+        hand_over()
+        SetMode(st, Mode.CARRY, t)
+    elif st.mode == Mode.DETACH and done:  # pulled out to the end without the stipe breaking away
+        give_up(failed=True)  # let go
+    elif st.mode == Mode.CARRY and ending and error < 0.02:
+        release = core.ReleasePose(st, obs, q_cmd if done else st.reference.value(st.reference.duration))
         if release is not None:
             # Over the crate, down, and after the release straight up again the same way.
             st.exit_via, st.lower_to = release
+            hand_over()
             SetMode(st, Mode.LOWER, t)
-        else:  # already low enough (or no crate known): let go here
+        elif done:  # already low enough (or no crate known): let go here, at rest
             st.gripper = Released(st)
             SetMode(st, Mode.RELEASE, t)
     elif st.mode == Mode.LOWER and (
@@ -296,8 +314,19 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
     if strategy.meets_operator and st.mode in (Mode.APPROACH, Mode.DESCEND):
         strategy.RefreshMeeting(core, st, obs, st.prediction)
     if st.reference is None and t >= st.open_until:
-        st.reference = PhaseReference(core, st, q_cmd)
         st.tau = 0.0
+        if join is not None:
+            # From the end of the last reference, after its rest (`JoinedReference`).
+            first, tau = join
+            reference = PhaseReference(core, st, first.value(first.duration))
+            if reference is not None:
+                st.reference = JoinedReference(first, tau, reference)
+                if st.leg is not None and st.leg is reference:
+                    st.leg = st.reference
+            else:  # no way on from there: to its end as a leg, planned again from where it ends
+                st.reference, st.tau, st.leg = first, tau, first
+        else:
+            st.reference = PhaseReference(core, st, q_cmd)
         if st.reference is not None:
             st.last_progress = t
         elif st.mode == Mode.APPROACH:

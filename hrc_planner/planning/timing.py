@@ -595,3 +595,55 @@ def StretchTime(timed: TimedTrajectory, k: float) -> TimedTrajectory:
         PathParameterizedTrajectory(timed.path, s_t), timed.duration * k, timed.path, s_t, timed.backend,
         timed.solve_time_s, timed.time_stretch * k, timed.refinements,
     )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class JoinedReference:
+    """The rest of one reference from `offset` on, then the next, which starts where the first
+    ends, at rest: t in [0, duration] seconds, the split at `first.duration - offset`.
+
+    A phase whose reference ends before the next tick hands over to the next phase on this
+    tick rather than on the next one; the arm runs the first to its end and goes straight on.
+    Outside [0, duration] it holds its end points at rest, as a `TimedTrajectory` does.
+    """
+
+    first: TimedTrajectory
+    offset: float
+    second: TimedTrajectory
+
+    def __post_init__(self):
+        if not (math.isfinite(self.offset) and 0.0 <= self.offset <= self.first.duration + 1e-9):
+            raise ValueError(f"JoinedReference: offset {self.offset} outside [0, {self.first.duration}]")
+        gap = np.linalg.norm(self.first.value(self.first.duration) - self.second.value(0.0))
+        if gap > 1e-6:
+            raise ValueError(f"JoinedReference: the second reference starts {gap:.3g} rad from the first's end")
+
+    @property
+    def split(self) -> float:
+        return max(self.first.duration - self.offset, 0.0)
+
+    @property
+    def duration(self) -> float:
+        return self.split + self.second.duration
+
+    @property
+    def num_joints(self) -> int:
+        return self.second.num_joints
+
+    def value(self, t: float) -> np.ndarray:
+        return self.sample_positions(np.array([float(t)]))[0]
+
+    def velocity(self, t: float) -> np.ndarray:
+        return self.sample(np.array([float(t)]))[1][0]
+
+    def sample_positions(self, times) -> np.ndarray:
+        return self.sample(times)[0]
+
+    def sample(self, times) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions and velocities [T, n] at times [T] (s)."""
+        times = _Times(times)
+        early = times < self.split
+        q, qd = self.second.sample(times - self.split)
+        if np.any(early):
+            q[early], qd[early] = self.first.sample(times[early] + self.offset)
+        return q, qd
