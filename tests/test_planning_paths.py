@@ -380,6 +380,37 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
                 assert np.linalg.norm(nearest - other[:2]) >= LYING_RADII * other[3]
 
 
+def test_paths_keep_out_of_a_keep_out_box_unless_they_start_inside_it(crate_core):
+    """A world box the scene does not hold (over the crate's inside, where mushrooms let go lie):
+    the straight edge through it is refused and the path goes around, every sample of its spline
+    clear of the box; a path that starts inside it (the arm still in the crate) ignores it."""
+    from hrc_planner.planning.timing import SampleJointPath
+
+    core, _, _ = crate_core
+    wp, model = core.waypoints, core.model
+    q_a, q_b = core.q_drop, Q_HOME
+    p_mid = model.X_WG(0.5 * (q_a + q_b)).translation()
+    saved = wp.keep_out
+    try:
+        wp.keep_out = [(p_mid - 0.04, p_mid + 0.04)]
+        assert not wp.InKeepOut(q_a, 0.04) and not wp.InKeepOut(q_b, 0.04)
+        assert wp.InKeepOut(0.5 * (q_a + q_b), 0.04)
+        path = wp.Path(q_a, q_b, fingers=0.04)
+        assert path is not None and len(path) > 2  # not the straight edge
+        contact = model.contact
+        with contact.KeepingOut(wp.keep_out):
+            assert all(contact.ConfigFree(q, 0.04) for q in SampleJointPath(path, 0.01))
+        # From inside the box: planned as without it (it would start in collision).
+        inside = 0.5 * (q_a + q_b)
+        out = wp.Path(inside, q_b, fingers=0.04)
+        assert out is not None
+        np.testing.assert_allclose(out[0], inside)
+    finally:
+        wp.keep_out = saved
+    # The checker is as it was: no shape left behind.
+    assert not wp.InKeepOut(0.5 * (q_a + q_b), 0.04) and model.static.ConfigFree(0.5 * (q_a + q_b), 0.04)
+
+
 def test_jaws_opened_only_as_wide_as_they_came_in_fit_a_gap_on_the_floor_wide_open_ones_do_not(crate_core):
     """Rows of mushrooms lying across the crate leave a 7 cm wide strip of floor free along its
     middle (each kept out of a disc of 1.25 cap radii, measured from the footprint's box). The

@@ -235,8 +235,8 @@ def test_the_pull_out_is_straight_along_the_stipe_then_up_and_out_as_two_legs():
 def test_a_phase_ending_before_the_next_tick_hands_over_on_this_one():
     """A reference with less than a tick left: the next phase starts on this tick (not the next),
     its reference the old one's rest joined to one planned from the old one's end; for the
-    approach (to the descend) and the pull-out (up and out, then the carry). The grip and the
-    release wait for the arm at rest."""
+    approach (to the descend), the descend (to the grip: the jaws start closing) and the pull-out
+    (up and out, then the carry). The release waits for the arm at rest."""
     pre = np.full(N, 0.3)
     grasp = pre + 0.1
     lift = np.stack([grasp, grasp + 0.02, grasp + 0.08])
@@ -252,16 +252,19 @@ def test_a_phase_ending_before_the_next_tick_hands_over_on_this_one():
     np.testing.assert_allclose(st.reference.value(0.06), plan.q_pre, atol=1e-9)
     np.testing.assert_allclose(st.reference.value(st.reference.duration), plan.descend[-1])
     np.testing.assert_allclose(core.waypoints.references[-1][0][0], plan.q_pre)  # planned from its end
-    # The descend does not hand over early: the jaws close on a stipe at rest between them.
+    # The descend's last stretch: the jaws start closing on this tick (the pads meet the stipe
+    # after the arm has stopped), the arm runs on to the grasp, and the grip's time counts from here.
     st.tau = st.reference.duration - 0.06
     q = st.reference.value(st.tau)
     StepTask(core, st, Obs(1.5, q, [ON_BAG]), q)
-    assert st.mode == Mode.DESCEND
+    assert st.mode == Mode.GRIP and st.gripper[0] == 1.0 and st.leg is None
+    np.testing.assert_allclose(st.reference.value(st.tau), q)  # the descend's own rest
+    np.testing.assert_allclose(st.reference.value(st.reference.duration), grasp)
     q = Finish(st)
     StepTask(core, st, Obs(1.6, q, [ON_BAG]), q)
     assert st.mode == Mode.GRIP
     # The pull-out's legs and the carry after it: each joined on the tick the last one ends.
-    StepTask(core, st, Obs(2.0, q, [ON_BAG]), q)
+    StepTask(core, st, Obs(1.5 + core.settings.grip_time_s, q, [ON_BAG]), q)
     assert st.mode == Mode.DETACH
     st.tau = st.reference.duration - 0.05
     q = st.reference.value(st.tau)

@@ -62,6 +62,8 @@ DROP_IK_TURNS = 8
 DROP_IK_SEEDS = 4
 # Places in the crate tried for a release, best first (planning/crate.py).
 RELEASE_SPOTS = 5
+# The planned paths' keep-out over the robot crate's inside reaches this far above its rim [m].
+CRATE_KEEP_OUT_M = 0.01
 # The outer face of each finger beyond its position, along the jaws [m] (the jaws opened wide,
 # 8 cm, reach 5.2 cm from the grasp frame to each side).
 FINGER_OUTER_M = 0.012
@@ -188,7 +190,11 @@ class PlannerCore:
                 raise ValueError(f"{name} must be finite and > 0, got {forces}")
         drops = DropConfigurations(model, X_WDrop, self.q_home, margin=2.0 * s.static_margin)
         self.q_drop = drops[0]
-        self.waypoints = Waypoints(model, s, self.q_home, mushroom_geometries, q_hub=self.q_drop, drops=drops[1:])
+        # The planned paths keep out of the crate's inside (and a little above its rim), where
+        # the mushrooms let go lie, which the planning scene does not hold.
+        keep_out = [] if self.crate_box is None else [(self.crate_box[0], self.crate_box[1] + [0.0, 0.0, CRATE_KEEP_OUT_M])]
+        self.waypoints = Waypoints(model, s, self.q_home, mushroom_geometries, q_hub=self.q_drop, drops=drops[1:],
+                                   keep_out=keep_out)  # fmt: skip
 
     # ------------------------------------------------------------------ state
     def Initialize(self, q: np.ndarray) -> PlannerState:
@@ -230,11 +236,11 @@ class PlannerCore:
                            np.asarray(obs.q, dtype=float), X_WGrasp)  # fmt: skip
 
     def ReleasePose(self, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Optional[tuple]:
-        """(q_over, q_low) [n] each: over the crate at `q_cmd`'s height (the carry's end), and straight below it
-        the arm configuration at which the carried mushroom's lowest point (its cap centre less
-        its radius, from `obs.caps`) is `release_clearance` above the crate's floor or the
-        mushrooms already in the crate under it (their tops from `obs.tops`; cap centre plus
-        radius where not measured). The carried mushroom's footprint goes over the lowest part of
+        """(q_over, q_low) [n] each: over the crate at `q_cmd`'s height (the carry's end), and
+        straight below it the arm configuration at which the carried mushroom's lowest point
+        (its cap centre less its radius, from `obs.caps`) is `release_clearance` above the
+        crate's floor or the mushrooms already in the crate under it (their tops from
+        `obs.tops`; cap centre plus radius where not measured). The carried mushroom's footprint goes over the lowest part of
         the crate (planning/crate.py: the floor where a spot is free); of the `RELEASE_SPOTS`
         best spots and the crate's middle, and the depths the hand fits to there, the one that
         leaves the shortest fall and that the arm reaches straight down and, the jaws open to

@@ -196,6 +196,30 @@ class StaticChecker:
         finally:
             checker.RemoveAllAddedCollisionShapes(group)
 
+    KEEP_OUT_GROUP = "keep_out"
+
+    @contextlib.contextmanager
+    def KeepingOut(self, boxes: Sequence = ()):
+        """Adds world-fixed boxes ((lo, hi) corners [3] each) to the checker that is active at the
+        block's start, for the checks inside the block: a volume the scene does not model but
+        paths must stay out of (the robot's crate's inside, where the mushrooms it let go lie)."""
+        if not len(boxes):
+            yield
+            return
+        checker = self._active
+        from pydrake.geometry import Box
+        from pydrake.math import RigidTransform
+
+        group = f"{self.KEEP_OUT_GROUP}{len(checker.GetAllAddedCollisionShapes())}"
+        world = checker.plant().world_body()
+        try:
+            for lo, hi in boxes:
+                lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+                checker.AddCollisionShapeToBody(group, world, Box(*(hi - lo)), RigidTransform(0.5 * (lo + hi)))
+            yield
+        finally:
+            checker.RemoveAllAddedCollisionShapes(group)
+
     def ConfigFree(self, q_arm, fingers: float) -> bool:
         return bool(self._active.CheckConfigCollisionFree(self.Full(q_arm, fingers)))
 
@@ -264,16 +288,16 @@ class PathPlanner:
         self.config = config
 
     def Plan(self, q_start, q_goal, *, fingers: float, ignore: Iterable = (), between_fingers: Iterable = (),
-             via: Sequence = (), held: Optional[HeldShape] = None) -> PathResult:  # fmt: skip
+             via: Sequence = (), held: Optional[HeldShape] = None, keep_out: Sequence = ()) -> PathResult:  # fmt: skip
         """A collision-free path from q_start to q_goal [n] (module docstring); `via` adds this
         query's own via configurations [n] (in front of the shelf, for a target) to the
         planner's. A detour within `VIA_GOOD_ENOUGH` of the straight edge's travel time is
         taken without the searches. `held` is a carried object every check includes
-        (`StaticChecker.Holding`)."""
+        (`StaticChecker.Holding`), `keep_out` boxes it stays out of (`StaticChecker.KeepingOut`)."""
         t0 = time.perf_counter()
         q_start, q_goal = np.asarray(q_start, float), np.asarray(q_goal, float)
         st = self.static
-        with st.Ignoring(ignore, between_fingers), st.Holding(held):
+        with st.Ignoring(ignore, between_fingers), st.Holding(held), st.KeepingOut(keep_out):
             if not st.ConfigFree(q_goal, fingers):
                 return PathResult(None, "goal_in_collision", 1e3 * (time.perf_counter() - t0))
             start_free = st.ConfigFree(q_start, fingers)

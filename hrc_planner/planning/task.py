@@ -36,6 +36,8 @@ _AT_GRASP = (Mode.DESCEND, Mode.GRIP, Mode.DETACH)
 _AFTER_RELEASE = (Mode.APPROACH, Mode.RETREAT, Mode.IDLE)
 # Free-space phases, whose paths the path layer plans (and plans again after a static stop).
 _FREE_SPACE = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT, Mode.IDLE)
+# Phases without a reference of their own: the arm holds where the last phase left it.
+_HOLDS_STILL = (Mode.GRIP, Mode.RELEASE)
 # A reference that starts this far from the commanded arm [rad] was not planned from there.
 REROUTE_FROM_RAD = 0.01
 
@@ -254,9 +256,13 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
     elif st.mode == Mode.APPROACH and (at_end or (ending and not done)) and error < 0.01:
         hand_over()
         SetMode(st, Mode.DESCEND, t)
-    elif st.mode == Mode.DESCEND and at_end and error < 0.004:
+    elif st.mode == Mode.DESCEND and (at_end or (ending and not done)) and error < 0.004:
+        # The jaws start closing for the last stretch (under a tick, slow, along the stipe's
+        # normal): at the Franka Hand's 0.05 m/s the pads, 6 mm off the stipe, meet it after the
+        # arm has stopped, and the squeeze builds within `grip_time_s` of this tick as before.
         force = core.grip_forces[target] if core.grip_forces is not None else s.grip_force_n
         st.gripper = (1.0, tp.opening, force)
+        hand_over()
         SetMode(st, Mode.GRIP, t)
     elif st.mode == Mode.GRIP and (let_go := strategy.HoldsForOperator(core, st, obs)) is not None:
         if let_go:
@@ -323,8 +329,12 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
                 st.reference = JoinedReference(first, tau, reference)
                 if st.leg is not None and st.leg is reference:
                     st.leg = st.reference
-            else:  # no way on from there: to its end as a leg, planned again from where it ends
-                st.reference, st.tau, st.leg = first, tau, first
+            else:
+                # The phase holds still (the grip: the arm's last stretch before it closes on
+                # the stipe), or no way on was found from there: to the old one's end, and in the
+                # latter case (a leg) planned again from where it ends.
+                st.reference, st.tau = first, tau
+                st.leg = None if st.mode in _HOLDS_STILL else first
         else:
             st.reference = PhaseReference(core, st, q_cmd)
         if st.reference is not None:

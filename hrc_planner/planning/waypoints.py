@@ -165,12 +165,16 @@ class Waypoints:
             it (default: q_home).
         drops: [n] each: other configurations at the drop pose (the wrist turned the other
             way); a carry ends at whichever of them and the hub is quickest to reach.
+        keep_out: world boxes ((lo, hi) [3] each) the planned paths stay out of, which the
+            planning scene does not hold: the robot crate's inside, where the mushrooms it let
+            go lie (a path from inside one, the arm still in the crate, ignores it).
     """
 
     def __init__(self, model: PlanningModel, settings: PlannerConfig, q_home: np.ndarray,
                  mushroom_geometries: Optional[Sequence] = None, q_hub: Optional[np.ndarray] = None,
-                 drops: Sequence[np.ndarray] = ()):  # fmt: skip
+                 drops: Sequence[np.ndarray] = (), keep_out: Sequence = ()):  # fmt: skip
         self.model = model
+        self.keep_out = [tuple(np.asarray(x, dtype=float) for x in box) for box in keep_out]
         self.settings = settings
         self.q_home = np.asarray(q_home, dtype=float)
         # Where the arm comes from and goes back to between picks (the crate's drop pose).
@@ -233,6 +237,7 @@ class Waypoints:
         """
         ignore = self.Bodies([*removed, held])
         between_fingers = self.Bodies([between])
+        keep_out = () if self.InKeepOut(q_a, fingers, ignore) else self.keep_out
         tries = [None]
         if held_spheres:
             padding = self.model.path_config.padding
@@ -240,14 +245,14 @@ class Waypoints:
         ms = 0.0
         for shape in tries:
             result = self.paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore, between_fingers=between_fingers,
-                                     via=via, held=shape)  # fmt: skip
+                                     via=via, held=shape, keep_out=keep_out)  # fmt: skip
             if result.waypoints is None and result.method == "start_in_collision":
                 # Inside the padding (at a grasp, by a bag): a path planned against the scene
                 # itself, the straight edge first when that touches nothing (the QP's hard
                 # static rows keep the margin again once out). Without this a carry could wait
                 # for as long as the neighbour stays on its bag (19 s, seed 8).
-                unpadded = self.unpadded_paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore,
-                                                    between_fingers=between_fingers, via=via, held=shape)  # fmt: skip
+                unpadded = self.unpadded_paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore, between_fingers=between_fingers,
+                                                    via=via, held=shape, keep_out=keep_out)  # fmt: skip
                 result.ms += unpadded.ms
                 if unpadded.waypoints is not None:
                     result.waypoints, result.method = unpadded.waypoints, f"{unpadded.method}_from_padding"
@@ -262,6 +267,18 @@ class Waypoints:
             stats.path_ms_total += result.ms
             stats.path_failures += int(result.waypoints is None)
         return result.waypoints
+
+    def InKeepOut(self, q: np.ndarray, fingers: float, ignore=frozenset(), padded: bool = False) -> bool:
+        """Configuration q [n] (each finger at `fingers` [m]) touches a keep-out box but not the
+        scene (`ignore`: bodies left out), against the scene itself or with the paths' padding."""
+        if not self.keep_out:
+            return False
+        checker = self.model.static if padded else self.model.contact
+        with checker.Ignoring(ignore):
+            if not checker.ConfigFree(q, fingers):
+                return False
+            with checker.KeepingOut(self.keep_out):
+                return not checker.ConfigFree(q, fingers)
 
     def Reference(self, waypoints: np.ndarray, slow: bool = False, slow_segments=None) -> TimedTrajectory:
         """The waypoints [K, n] timed by TOPP-RA: at the free-space limits, or all at the slow ones
