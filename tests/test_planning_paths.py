@@ -441,7 +441,8 @@ def test_release_spots_are_over_the_floor_where_it_is_free_else_over_the_lowest_
     lo, hi = np.array([0.0, 0.0, 0.1]), np.array([0.3, 0.2, 0.3])
     footprint = np.array([[1.0, 1.0], [1.1, 1.06]])  # far away, where the hand is now
     (shift, floor), *_ = ReleaseSpots(footprint, lo, hi, np.zeros((0, 4)))
-    np.testing.assert_allclose(footprint.mean(axis=0) + shift, [0.15, 0.10])  # empty: the middle
+    # Empty: a corner, the footprint 1 cm inside the walls (its half sizes 5 and 3 cm).
+    np.testing.assert_allclose(np.abs(footprint.mean(axis=0) + shift - [0.15, 0.10]), [0.09, 0.06])
     assert floor == 0.1
     one = np.array([[0.15, 0.10, 0.16, 0.02]])  # in the middle, its top 6 cm above the floor
     spots = ReleaseSpots(footprint, lo, hi, one)
@@ -456,13 +457,36 @@ def test_release_spots_are_over_the_floor_where_it_is_free_else_over_the_lowest_
     assert len(few) == 4 and all(np.allclose(a[0], b[0]) for a, b in zip(few[:3], spots[:3]))
     np.testing.assert_allclose(footprint.mean(axis=0) + few[-1][0], [0.15, 0.10])
     assert few[-1][1] == pytest.approx(0.16)
-    # The middle among the best already: not twice.
-    assert len(ReleaseSpots(footprint, lo, hi, np.zeros((0, 4)), best=3)) == 3
+    # The middle among the best already (a footprint wider than the crate: the one spot): not twice.
+    assert len(ReleaseSpots(np.array([[1.0, 1.0], [1.31, 1.21]]), lo, hi, np.zeros((0, 4)), best=3)) == 1
     # Two piles that cover the floor between them: the lower one.
     piles = np.array([[x, y, 0.18 if x < 0.15 else 0.14, 0.02] for x in np.arange(0.0, 0.31, 0.03)
                       for y in np.arange(0.0, 0.21, 0.03)])  # fmt: skip
     shift, floor = ReleaseSpots(footprint, lo, hi, piles)[0]
     assert floor == pytest.approx(0.14) and np.all(footprint[:, 0] + shift[0] >= 0.15 - 1e-9)
+
+
+def test_the_crate_fills_from_its_corners_so_six_mushrooms_find_its_floor():
+    """The workcell's crate inside (0.284 x 0.204 m) and six carried mushrooms one after another,
+    each footprint a 3 cm cap beside the pads, the jaws open 3 cm and the stipe beyond: every one
+    goes onto the floor, clear of those before. From the middle out (on a 7 x 7 grid) the fifth
+    found none."""
+    from hrc_planner.planning.crate import LYING_RADII, ReleaseSpots
+
+    lo, hi = np.array([1.058, -0.552, 0.438]), np.array([1.342, -0.348, 0.55])
+    g, r = np.array([1.2, -0.45]), 0.03
+    cap = g + [0.025, 0.0]
+    footprint = np.array([cap + [dx, dy] for dx in (-r, r) for dy in (-r, r)]
+                         + [g + [0.0, 0.027], g - [0.0, 0.027], g, 2 * g - cap])  # fmt: skip
+    lying = np.zeros((0, 4))
+    for _ in range(6):
+        shift, floor = ReleaseSpots(footprint, lo, hi, lying)[0]
+        assert floor == lo[2]
+        box = footprint + shift
+        for px, py, _, rr in lying:
+            nearest = np.clip([px, py], box.min(axis=0), box.max(axis=0))
+            assert np.linalg.norm(nearest - [px, py]) >= LYING_RADII * rr
+        lying = np.vstack([lying, [*(cap + shift), lo[2] + 0.05, r]])
 
 
 def test_distances_are_at_the_fingers_asked_for_not_the_last_ones_set(free_model):

@@ -5,7 +5,13 @@ mushroom's height, not of the release clearance (`default` seed 6: 26-27 N on la
 floor's force after a roll off the one below). The footprint of the carried mushroom (its cap's
 disc, the pads and the stipe beyond them, seen from above) is therefore placed over the lowest
 part of the crate's inside: over the floor where a spot is free, else over the lowest of the
-mushrooms already there, the centre preferred among equals.
+mushrooms already there; among equals the farthest from the crate's middle, so the crate fills
+from its corners in and keeps the room in its middle for the mushrooms that come later. Filled
+from the middle out, the fifth mushroom of `default` reactive seed 1 found no free floor (four
+caps about the middle left gaps at both ends too narrow for its footprint), was let go over
+them, rolled off and struck the floor at 29 N; placing random caps (radius 2-4 cm, the workcell's
+footprint, 300 crates) one after another, 4.2 of them found the floor on average from the middle
+out, 6.0 from the corners in.
 """
 
 from __future__ import annotations
@@ -15,7 +21,7 @@ from typing import Optional
 import numpy as np
 
 # Spots tried per axis over the crate's inside.
-GRID = 7
+GRID = 11
 # The footprint keeps this far inside the crate's walls where it fits [m] (the hand's padding).
 WALL_MARGIN = 0.01
 # A mushroom lying in the crate is kept out of a disc of this many cap radii about its cap's
@@ -35,7 +41,7 @@ def ReleaseSpots(footprint: np.ndarray, lo: np.ndarray, hi: np.ndarray, lying: n
             hand, the last resort) after them where it is not among them; None: all.
     Returns:
         [(shift [2] that moves the footprint there, the floor z under it [m]), ...] by the floor's
-        height, then by the distance from the crate's centre; every spot keeps the footprint
+        height, then the farthest from the crate's centre first; every spot keeps the footprint
         `WALL_MARGIN` inside the crate's walls where it fits (else the one spot at the centre).
     """
     footprint = np.asarray(footprint, dtype=float)[:, :2]
@@ -61,7 +67,7 @@ def ReleaseSpots(footprint: np.ndarray, lo: np.ndarray, hi: np.ndarray, lying: n
                 if np.linalg.norm(nearest - [px, py]) < LYING_RADII * r:
                     floor = max(floor, float(top))
             spots.append((floor, float(np.linalg.norm(c - middle)), c - centre))
-    spots.sort(key=lambda s: (round(s[0], 4), s[1]))
+    spots.sort(key=lambda s: (round(s[0], 4), -round(s[1], 6)))
     if best is not None:
         central = min(spots, key=lambda s: s[1])
         spots = spots[:best] + ([central] if all(s is not central for s in spots[:best]) else [])

@@ -12,7 +12,7 @@ from pydrake.math import RigidTransform
 from pydrake.trajectories import PiecewisePolynomial
 
 from hrc_planner.planning.safety import SafetyDecision
-from hrc_planner.planning.timing import TimedTrajectory
+from hrc_planner.planning.timing import JoinedReference, TimedTrajectory
 from hrc_planner.skeleton.frame import PredictedMotion, SkeletonFrame
 
 
@@ -201,7 +201,7 @@ class PlannerState:
     evade_since: float = 0.0  # when the current evasion began [s]
     target: Optional[int] = None
     mode_start: float = 0.0
-    reference: Optional[TimedTrajectory] = None
+    reference: Optional[TimedTrajectory | JoinedReference] = None
     tau: float = 0.0  # progress along the reference [s]
     plan: Optional[Plan] = None
     trajectory: Optional[PiecewisePolynomial] = None
@@ -238,7 +238,7 @@ class PlannerState:
     exit_via: Optional[np.ndarray] = None  # leave the crate straight up to here first [n]
     # The reference when it is only its phase's first leg, which ends at rest (planning/task.py):
     # out of the crate to `exit_via`, or the pull-out's stretch along the stipe.
-    leg: Optional[TimedTrajectory] = None
+    leg: Optional[TimedTrajectory | JoinedReference] = None
     pulled: bool = False  # DETACH: the stretch along the stipe is done
     # A target given up with the pads on its stipe: the jaws open first, the arm holds until then [s].
     open_until: float = -np.inf
