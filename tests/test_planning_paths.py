@@ -441,7 +441,8 @@ def test_release_spots_are_over_the_floor_where_it_is_free_else_over_the_lowest_
     lo, hi = np.array([0.0, 0.0, 0.1]), np.array([0.3, 0.2, 0.3])
     footprint = np.array([[1.0, 1.0], [1.1, 1.06]])  # far away, where the hand is now
     (shift, floor), *_ = ReleaseSpots(footprint, lo, hi, np.zeros((0, 4)))
-    # Empty: a corner, the footprint 1 cm inside the walls (its half sizes 5 and 3 cm).
+    # Empty: a corner (the spot that leaves the most room), the footprint 1 cm inside the walls
+    # (its half sizes 5 and 3 cm).
     np.testing.assert_allclose(np.abs(footprint.mean(axis=0) + shift - [0.15, 0.10]), [0.09, 0.06])
     assert floor == 0.1
     one = np.array([[0.15, 0.10, 0.16, 0.02]])  # in the middle, its top 6 cm above the floor
@@ -466,7 +467,7 @@ def test_release_spots_are_over_the_floor_where_it_is_free_else_over_the_lowest_
     assert floor == pytest.approx(0.14) and np.all(footprint[:, 0] + shift[0] >= 0.15 - 1e-9)
 
 
-def test_the_crate_fills_from_its_corners_so_six_mushrooms_find_its_floor():
+def test_each_mushroom_goes_where_it_leaves_the_most_room_so_six_find_the_crate_floor():
     """The workcell's crate inside (0.284 x 0.204 m) and six carried mushrooms one after another,
     each footprint a 3 cm cap beside the pads, the jaws open 3 cm and the stipe beyond: every one
     goes onto the floor, clear of those before. From the middle out (on a 7 x 7 grid) the fifth

@@ -277,7 +277,7 @@ class PlannerCore:
         static, wp = self.model.static, self.waypoints
         lowest, tip_z = float(cap[2] - cap[3]), float(tip.translation()[2])
         options = []  # (the fall left after the release [m], shift, drop)
-        for shift, pile in ReleaseSpots(points, lo, hi, np.array(lying), best=RELEASE_SPOTS):
+        for shift, pile in ReleaseSpots(points, lo, hi, np.array(lying), best=RELEASE_SPOTS, cap=cap[[0, 1, 3]]):
             drop = min(lowest - (pile + self.settings.release_clearance), tip_z - (pile + 2.0 * self.settings.release_clearance))
             if drop <= 0.005 and not options:
                 return None  # low enough over the best spot already: let go here
