@@ -393,11 +393,11 @@ def test_paths_keep_out_of_a_keep_out_box_unless_they_start_inside_it(crate_core
     saved = wp.keep_out
     try:
         wp.keep_out = [(p_mid - 0.04, p_mid + 0.04)]
-        assert not wp.InKeepOut(q_a, 0.04) and not wp.InKeepOut(q_b, 0.04)
-        assert wp.InKeepOut(0.5 * (q_a + q_b), 0.04)
+        contact = model.contact
+        assert not contact.InBoxes(q_a, 0.04, wp.keep_out) and not contact.InBoxes(q_b, 0.04, wp.keep_out)
+        assert contact.InBoxes(0.5 * (q_a + q_b), 0.04, wp.keep_out)
         path = wp.Path(q_a, q_b, fingers=0.04)
         assert path is not None and len(path) > 2  # not the straight edge
-        contact = model.contact
         with contact.KeepingOut(wp.keep_out):
             assert all(contact.ConfigFree(q, 0.04) for q in SampleJointPath(path, 0.01))
         # From inside the box: planned as without it (it would start in collision).
@@ -408,7 +408,8 @@ def test_paths_keep_out_of_a_keep_out_box_unless_they_start_inside_it(crate_core
     finally:
         wp.keep_out = saved
     # The checker is as it was: no shape left behind.
-    assert not wp.InKeepOut(0.5 * (q_a + q_b), 0.04) and model.static.ConfigFree(0.5 * (q_a + q_b), 0.04)
+    assert not model.contact.InBoxes(0.5 * (q_a + q_b), 0.04, wp.keep_out)
+    assert model.static.ConfigFree(0.5 * (q_a + q_b), 0.04)
 
 
 def test_jaws_opened_only_as_wide_as_they_came_in_fit_a_gap_on_the_floor_wide_open_ones_do_not(crate_core):

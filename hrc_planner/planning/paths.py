@@ -220,6 +220,17 @@ class StaticChecker:
         finally:
             checker.RemoveAllAddedCollisionShapes(group)
 
+    def InBoxes(self, q_arm, fingers: float, boxes: Sequence = (), ignore: Iterable = ()) -> bool:
+        """The configuration touches one of the world boxes (`KeepingOut`) but not the scene
+        (`ignore`: bodies left out): it is inside a volume the paths keep out of."""
+        if not len(boxes):
+            return False
+        with self.Ignoring(ignore):
+            if not self.ConfigFree(q_arm, fingers):
+                return False
+            with self.KeepingOut(boxes):
+                return not self.ConfigFree(q_arm, fingers)
+
     def ConfigFree(self, q_arm, fingers: float) -> bool:
         return bool(self._active.CheckConfigCollisionFree(self.Full(q_arm, fingers)))
 

@@ -237,7 +237,7 @@ class Waypoints:
         """
         ignore = self.Bodies([*removed, held])
         between_fingers = self.Bodies([between])
-        keep_out = () if self.InKeepOut(q_a, fingers, ignore) else self.keep_out
+        keep_out = () if self.model.contact.InBoxes(q_a, fingers, self.keep_out, ignore) else self.keep_out
         tries = [None]
         if held_spheres:
             padding = self.model.path_config.padding
@@ -267,18 +267,6 @@ class Waypoints:
             stats.path_ms_total += result.ms
             stats.path_failures += int(result.waypoints is None)
         return result.waypoints
-
-    def InKeepOut(self, q: np.ndarray, fingers: float, ignore=frozenset(), padded: bool = False) -> bool:
-        """Configuration q [n] (each finger at `fingers` [m]) touches a keep-out box but not the
-        scene (`ignore`: bodies left out), against the scene itself or with the paths' padding."""
-        if not self.keep_out:
-            return False
-        checker = self.model.static if padded else self.model.contact
-        with checker.Ignoring(ignore):
-            if not checker.ConfigFree(q, fingers):
-                return False
-            with checker.KeepingOut(self.keep_out):
-                return not checker.ConfigFree(q, fingers)
 
     def Reference(self, waypoints: np.ndarray, slow: bool = False, slow_segments=None) -> TimedTrajectory:
         """The waypoints [K, n] timed by TOPP-RA: at the free-space limits, or all at the slow ones
