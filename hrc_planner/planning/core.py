@@ -240,8 +240,9 @@ class PlannerCore:
         straight below it the arm configuration at which the carried mushroom's lowest point
         (its cap centre less its radius, from `obs.caps`) is `release_clearance` above the
         crate's floor or the mushrooms already in the crate under it (their tops from
-        `obs.tops`; cap centre plus radius where not measured). The carried mushroom's footprint goes over the lowest part of
-        the crate (planning/crate.py: the floor where a spot is free); of the `RELEASE_SPOTS`
+        `obs.tops`; cap centre plus radius where not measured). The carried mushroom's
+        footprint goes over the lowest part of the crate (planning/crate.py: the floor where a
+        spot is free, where it leaves the most room for the next one); of the `RELEASE_SPOTS`
         best spots and the crate's middle, and the depths the hand fits to there, the one that
         leaves the shortest fall and that the arm reaches straight down and, the jaws open to
         `task.ReleaseOpening`, up.
