@@ -14,6 +14,8 @@ from hrc_planner import MODELS_DIR
 from hrc_planner.sim.models import (
     PANDA_ARM_JOINTS,
     PANDA_FINGER_JOINTS,
+    PANDA_NEVER_CLOSE,
+    PANDA_NEVER_CLOSE_M,
     PANDA_Q_READY,
     PANDA_URL,
     AddPanda,
@@ -164,6 +166,70 @@ def test_collision_geometry_covers_the_chain_and_is_free_at_ready(arm):
     plant.SetPositions(pc, np.concatenate([PANDA_Q_READY, [0.04, 0.04]]))
     query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
     assert query.ComputePointPairPenetration() == []
+
+
+def _BoundingRadius(shape) -> float:
+    """Radius of a ball about the shape's frame origin that holds the shape [m]."""
+    name = type(shape).__name__
+    if name == "Sphere":
+        return shape.radius()
+    if name == "Capsule":
+        return shape.length() / 2 + shape.radius()
+    if name == "Cylinder":
+        return math.hypot(shape.length() / 2, shape.radius())
+    if name == "Box":
+        return 0.5 * math.sqrt(shape.width() ** 2 + shape.depth() ** 2 + shape.height() ** 2)
+    raise AssertionError(f"no bound for {name}")
+
+
+@pytest.mark.parametrize("links,joints", PANDA_NEVER_CLOSE, ids=lambda x: "-".join(x))
+def test_never_close_link_pairs_stay_apart_over_their_joints_range(arm, links, joints):
+    # The arm fixture applies none of the filters: every pair of the two links is queried. Over
+    # a grid of the joints between them (the relative pose depends on no other), the distance
+    # less what the links can move within a grid cell (lever x half a step per joint) stays
+    # above PANDA_NEVER_CLOSE_M: no configuration in the joints' range brings them closer.
+    plant, scene_graph, _, context, _ = arm
+    pc = plant.GetMyContextFromRoot(context)
+    sg = scene_graph.GetMyContextFromRoot(context)
+    inspector = scene_graph.model_inspector()
+    body_a, body_b = (plant.GetBodyByName(n) for n in links)
+    ga, gb = (plant.GetCollisionGeometriesForBody(b) for b in (body_a, body_b))
+    idx = [PANDA_ARM_JOINTS.index(j) for j in joints]
+    rng = np.random.default_rng(1)
+    q_fingers = [0.04, 0.04]
+
+    def X_AB(q):
+        plant.SetPositions(pc, np.concatenate([q, q_fingers]))
+        return plant.CalcRelativeTransform(pc, body_a.body_frame(), body_b.body_frame())
+
+    for _ in range(3):  # the other joints do not move B relative to A
+        q, other = rng.uniform(Q_MIN, Q_MAX), rng.uniform(Q_MIN, Q_MAX)
+        other[idx] = q[idx]
+        assert np.allclose(X_AB(q).GetAsMatrix4(), X_AB(other).GetAsMatrix4(), atol=1e-12)
+    step = math.radians(2.0)
+    ranges = [np.arange(Q_MIN[i], Q_MAX[i] + step / 2, step) for i in idx]
+    grids = np.meshgrid(*ranges, indexing="ij")
+    radius = {g: _BoundingRadius(inspector.GetShape(g)) for g in gb}
+    axes = [plant.GetJointByName(j).frame_on_child() for j in joints]
+    q = np.array(PANDA_Q_READY, dtype=float)
+    closest = np.inf
+    for values in zip(*(g.ravel() for g in grids)):
+        q[idx] = values
+        plant.SetPositions(pc, np.concatenate([q, q_fingers]))
+        query = scene_graph.get_query_output_port().Eval(sg)
+        closest = min(closest, min(query.ComputeSignedDistancePairClosestPoints(a, b).distance for a in ga for b in gb))
+    # Joint k's lever: B's furthest point from its axis, over the joints after k (the ones
+    # before it do not change it).
+    lever = np.zeros(len(joints))
+    for k, frame in enumerate(axes):
+        for values in (zip(*np.meshgrid(*ranges[k + 1:], indexing="ij")) if k + 1 < len(idx) else [()]):
+            q[idx[k + 1:]] = values
+            plant.SetPositions(pc, np.concatenate([q, q_fingers]))
+            X_JB = plant.CalcRelativeTransform(pc, frame, body_b.body_frame())
+            for g in gb:
+                lever[k] = max(lever[k], np.linalg.norm(X_JB @ inspector.GetPoseInFrame(g).translation()) + radius[g])
+    bound = float(np.sum(lever) * step / 2)
+    assert closest - bound >= PANDA_NEVER_CLOSE_M, (links, closest, bound)
 
 
 def test_add_panda_welds_base_on_pedestal_facing_the_shelf():

@@ -145,12 +145,27 @@ PANDA_DEFAULT_OVERLAPS = (
 )
 
 
+# Link pairs whose relative pose depends on one or two joints only and whose collision geometry
+# stays at least `PANDA_NEVER_CLOSE_M` apart over those joints' whole range (franka_description's
+# SRDF, reason "Never"; for this model's geometry by a sweep of those joints,
+# test_never_close_link_pairs_stay_apart_over_their_joints_range). Within a few centimetres of each
+# other in every configuration, they were most of the robot's pairs in every distance query and
+# every linearised QP, without ever constraining a motion.
+PANDA_NEVER_CLOSE = (
+    (("panda_link0", "panda_link2"), ("panda_joint1", "panda_joint2")),
+    (("panda_link2", "panda_link4"), ("panda_joint3", "panda_joint4")),
+    (("panda_link6", "panda_hand"), ("panda_joint7",)),
+)
+PANDA_NEVER_CLOSE_M = 0.01
+
+
 def ApplyPandaCollisionFilters(plant: MultibodyPlant, scene_graph, arm: ModelInstanceIndex) -> None:
-    """Excludes collisions between the link pairs of `PANDA_DEFAULT_OVERLAPS` (after Finalize)."""
+    """Excludes collisions between the link pairs of `PANDA_DEFAULT_OVERLAPS` and
+    `PANDA_NEVER_CLOSE` (after Finalize)."""
     from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 
     manager = scene_graph.collision_filter_manager()
-    for a, b in PANDA_DEFAULT_OVERLAPS:
+    for a, b in PANDA_DEFAULT_OVERLAPS + tuple(links for links, _ in PANDA_NEVER_CLOSE):
         ga = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(a, arm))
         gb = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(b, arm))
         manager.Apply(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(ga), GeometrySet(gb)))
