@@ -485,11 +485,22 @@ def test_on_the_straight_approach_the_static_margin_does_not_push_the_hand_sidew
         assert closest >= 0.005 - 1e-6, closest  # held at the margin
 
 
+def test_the_timing_plant_moves_the_grasp_frame_as_the_model_does(model):
+    plant = model.TimingPlant()
+    assert plant.num_positions() == model.num_arm_joints
+    context = plant.CreateDefaultContext()
+    G = plant.GetFrameByName(model.G.name())
+    for q in np.random.default_rng(4).uniform(model.q_lower, model.q_upper, (5, model.num_arm_joints)):
+        plant.SetPositions(context, q)
+        np.testing.assert_allclose(G.CalcPoseInWorld(context).GetAsMatrix4(), model.X_WG(q).GetAsMatrix4(), atol=1e-12)
+    assert model.TimingPlant() is plant  # built once
+
+
 def test_a_carry_is_slowed_to_what_its_grip_holds(model):
     """A carried mushroom's reference keeps the hand's acceleration within the carry grip's
     limit where the free-space timing would accelerate harder (along the same path: uniformly
-    slowed, velocities / k, accelerations / k^2, or re-timed with lower joint accelerations,
-    whichever is faster), left as it is where it would not."""
+    slowed, velocities / k, accelerations / k^2, or re-timed with lower joint accelerations or
+    the hand's acceleration capped, whichever is fastest), left as it is where it would not."""
     from hrc_planner.planning.timing import StretchTime
 
     wp = MakePlanner(model).core.waypoints

@@ -68,6 +68,7 @@ def panda():
         ("acceleration_scale", dict(acceleration_scale=1.5)),
         ("grid_points", dict(grid_points=1)),
         ("cartesian_speed_limit", dict(cartesian_speed_limit=-0.1)),
+        ("cartesian_acceleration_limit", dict(cartesian_acceleration_limit=0.0)),
         ("backend", dict(backend="ruckig")),
     ],
 )
@@ -321,6 +322,32 @@ def test_cartesian_speed_cap_is_respected(panda, backend, kind):
     assert free_speed.max() > 1.5 * cap
     _, _, v_ratio, a_ratio = _DenseRatios(capped, capped_cfg)
     assert v_ratio <= 1.01 and a_ratio <= 1.01
+
+
+def test_cartesian_acceleration_cap_is_respected(panda):
+    cap = 2.0
+    wp = _PandaReach(panda, seed=3)
+    capped = TimeParameterizePath(
+        wp, TimingConfig(PANDA9_V, PANDA9_A, cartesian_acceleration_limit=cap), plant=panda
+    )
+    free = TimeParameterizePath(wp, TimingConfig(PANDA9_V, PANDA9_A), plant=panda)
+    context = panda.CreateDefaultContext()
+    frame = panda.GetFrameByName("panda_hand")
+
+    def peak(timed, step=0.002):  # per component, second differences of the hand's positions
+        p = []
+        for q in timed.sample_positions(np.arange(0.0, timed.duration, step)):
+            panda.SetPositions(context, q)
+            p.append(frame.CalcPoseInWorld(context).translation())
+        return np.abs(np.diff(p, 2, axis=0)).max() / step**2
+
+    assert peak(free) > 2.0 * cap and capped.duration > free.duration
+    assert 0.9 * cap <= peak(capped) <= 1.05 * cap  # active, and held between the grid points
+    with pytest.raises(ValueError, match="drake backend"):
+        TimeParameterizePath(wp, TimingConfig(PANDA9_V, PANDA9_A, cartesian_acceleration_limit=cap,
+                                              backend="toppra"), plant=panda)  # fmt: skip
+    with pytest.raises(ValueError, match="needs a plant"):
+        TimeParameterizePath(wp, TimingConfig(PANDA9_V, PANDA9_A, cartesian_acceleration_limit=cap))
 
 
 def test_cartesian_cap_backends_agree(panda):

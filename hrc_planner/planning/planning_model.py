@@ -15,13 +15,25 @@ from pydrake.geometry import Cylinder
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.common import Parallelism
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable, PrismaticJoint, RevoluteJoint
 from pydrake.solvers import IpoptSolver, SnoptSolver, Solve, SolverOptions
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 
 from hrc_planner.planning.paths import PathConfig, PathPlanner, StaticChecker
 from hrc_planner.planning.robot_model import MakeCollisionSpheres, SphereKinematics
 from hrc_planner.robot import PANDA_BASE_LINK, PANDA_FINGER_BODIES, PANDA_FINGER_JOINTS
+
+
+def _JointPose(joint) -> RigidTransform:
+    """The pose of a one-position joint's child frame in its parent frame at its default position."""
+    q = float(joint.default_positions()[0])
+    if isinstance(joint, PrismaticJoint):
+        return RigidTransform(np.asarray(joint.translation_axis()) * q)
+    if isinstance(joint, RevoluteJoint):
+        return RigidTransform(RotationMatrix(AngleAxis(q, np.asarray(joint.revolute_axis()))), np.zeros(3))
+    raise ValueError(f"cannot weld joint {joint.name()!r} of type {joint.type_name()}")
 
 
 class PlanningModel:
@@ -54,6 +66,7 @@ class PlanningModel:
     ):
         builder = RobotDiagramBuilder(time_step=0.0)
         plant, scene_graph = builder.plant(), builder.scene_graph()
+        self._add_models, self._timing_plant = add_models, None
         self.robot = add_models(plant)
         plant.Finalize()
         if finalize_callback is not None:
@@ -131,6 +144,32 @@ class PlanningModel:
         if fingers is not None:
             q[self._finger_q] = fingers
         self.plant.SetPositions(self.plant_context, q)
+
+    def TimingPlant(self) -> Optional[MultibodyPlant]:
+        """A kinematic plant whose positions are the arm joints alone, in order, with the grasp
+        frame: for time parameterisations that limit the hand's motion (Drake's Toppra needs
+        a plant with the path's positions). The robot's other joints (the fingers) are welded
+        where they are by default; None where the scene has other positions (free bodies)."""
+        if self._timing_plant is None:
+            builder = RobotDiagramBuilder(time_step=0.0)
+            plant = builder.plant()
+            robot = self._add_models(plant)
+            arm = {j.name() for j in self.arm_joints}
+            for index in list(plant.GetJointActuatorIndices()):  # (by instance only once finalised)
+                actuator = plant.get_joint_actuator(index)
+                if actuator.model_instance() == robot and actuator.joint().name() not in arm:
+                    plant.RemoveJointActuator(actuator)
+            for index in list(plant.GetJointIndices(robot)):
+                joint = plant.get_joint(index)
+                if joint.num_positions() == 1 and joint.name() not in arm:
+                    weld = joint.frame_on_parent(), joint.frame_on_child(), _JointPose(joint)
+                    plant.RemoveJoint(joint)
+                    plant.WeldFrames(*weld)
+            plant.Finalize()
+            order = [plant.GetJointByName(j.name(), robot).position_start() for j in self.arm_joints]
+            ok = plant.num_positions() == len(order) and order == list(range(len(order)))
+            self._timing_plant = (builder, plant) if ok else False
+        return self._timing_plant[1] if self._timing_plant else None
 
     def X_WG(self, q_arm: np.ndarray) -> RigidTransform:
         self.SetArm(q_arm)

@@ -60,6 +60,9 @@ class TimingConfig:
         max_segment_length: the largest grid spacing along the path parameter, rad.
         cartesian_speed_limit: optional cap on the translational speed of ``cartesian_frame``
             in world, m/s (requires a plant). None: no cap.
+        cartesian_acceleration_limit: optional cap on each component of the translational
+            acceleration of ``cartesian_frame`` in world, m/s^2 (requires a plant and the drake
+            backend; enforced at the grid points). None: no cap.
         cartesian_frame: name of the capped frame in the plant (e.g. the tool frame).
         backend: "drake" (pydrake Toppra) or "toppra" (the toppra package).
         check_samples: samples per grid segment at which the joint limits are verified after
@@ -82,6 +85,7 @@ class TimingConfig:
     max_grid_error: float = 1e-3
     max_segment_length: float = 0.1
     cartesian_speed_limit: Optional[float] = None
+    cartesian_acceleration_limit: Optional[float] = None
     cartesian_frame: str = "panda_hand"
     backend: str = "drake"
     check_samples: int = 8
@@ -111,9 +115,10 @@ class TimingConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"TimingConfig.{name} must be finite and > 0, got {v}")
-        c = self.cartesian_speed_limit
-        if c is not None and not (math.isfinite(c) and c > 0):
-            raise ValueError(f"TimingConfig.cartesian_speed_limit must be > 0 or None, got {c}")
+        for name in ("cartesian_speed_limit", "cartesian_acceleration_limit"):
+            c = getattr(self, name)
+            if c is not None and not (math.isfinite(c) and c > 0):
+                raise ValueError(f"TimingConfig.{name} must be > 0 or None, got {c}")
         for name, low in (("check_samples", 1), ("max_refinements", 0)):
             v = getattr(self, name)
             if int(v) != v or v < low:
@@ -355,13 +360,20 @@ def _ScalingFromGrid(ss: np.ndarray, sd: np.ndarray) -> PiecewisePolynomial:
     return PiecewisePolynomial.CubicHermite(t, ss.reshape(1, -1), sd.reshape(1, -1))
 
 
+_UNBOUNDED = 1e6  # an angular acceleration no path reaches [rad/s^2]
+
+
 def _SolveDrake(path, grid, config, vmax, amax, plant, frame) -> np.ndarray:
     """Path velocities s_dot [N+1] at the grid points, by Drake's Toppra."""
     toppra = Toppra(path, plant, grid)
     toppra.AddJointVelocityLimit(-vmax, vmax)
     toppra.AddJointAccelerationLimit(-amax, amax)
-    if frame is not None:
+    if config.cartesian_speed_limit is not None:
         toppra.AddFrameTranslationalSpeedLimit(frame, config.cartesian_speed_limit)
+    if config.cartesian_acceleration_limit is not None:
+        a = float(config.cartesian_acceleration_limit)
+        bound = np.array([_UNBOUNDED] * 3 + [a] * 3)
+        toppra.AddFrameAccelerationLimit(frame, -bound, bound)
     s_t = toppra.SolvePathParameterization()
     if s_t is None:
         raise RuntimeError("Drake Toppra found no feasible path parameterisation")
@@ -480,7 +492,8 @@ def TimeParameterizePath(
         waypoints: [K, n] joint positions (rad), K >= 1, n == config.num_joints.
         config: limits, grid and backend.
         plant: the robot's MultibodyPlant, with exactly n positions in waypoint order and no
-            floating bodies; required only for ``config.cartesian_speed_limit``.
+            floating bodies; required only for ``config.cartesian_speed_limit`` and
+            ``config.cartesian_acceleration_limit``.
         plant_context: a context of ``plant`` that positions are written into to evaluate
             the Cartesian cap (a fresh default context when None; Drake's Toppra keeps its
             own for the solve).
@@ -516,9 +529,13 @@ def TimeParameterizePath(
             raise ValueError(f"segment_scales must be [K-1={wp.shape[0] - 1}] in (0, 1], got {np.asarray(segment_scales).tolist()}")
 
     frame = None
-    if config.cartesian_speed_limit is not None:
+    capped = [name for name in ("cartesian_speed_limit", "cartesian_acceleration_limit")
+              if getattr(config, name) is not None]  # fmt: skip
+    if config.cartesian_acceleration_limit is not None and config.backend != "drake":
+        raise ValueError("TimingConfig.cartesian_acceleration_limit needs the drake backend")
+    if capped:
         if plant is None:
-            raise ValueError("TimingConfig.cartesian_speed_limit needs a plant")
+            raise ValueError(f"TimingConfig.{capped[0]} needs a plant")
         if not plant.HasFrameNamed(config.cartesian_frame):
             raise ValueError(f"TimingConfig.cartesian_frame {config.cartesian_frame!r} is not in the plant")
         frame = plant.GetFrameByName(config.cartesian_frame)
@@ -542,7 +559,7 @@ def TimeParameterizePath(
         grid = np.union1d(grid, knots)
     amax = config.scaled_acceleration_limits()
     path_d1, path_d2 = path.MakeDerivative(1), path.MakeDerivative(2)
-    check_context = None
+    check_context, speed_frame = None, frame if config.cartesian_speed_limit is not None else None
     if frame is not None:
         check_context = plant_context if plant_context is not None else plant.CreateDefaultContext()
     if config.backend == "drake":
@@ -557,12 +574,12 @@ def TimeParameterizePath(
             sd = _SolveDrake(path, grid, config, v_drake, amax, toppra_plant, frame)
         else:
             sd = _SolveToppraPackage(
-                knots, wp_kept, grid, config, vmax, amax, plant, check_context, frame, knot_scales
+                knots, wp_kept, grid, config, vmax, amax, plant, check_context, speed_frame, knot_scales
             )
         if np.any(sd[:-1] + sd[1:] <= 0):
             raise RuntimeError("TOPP-RA returned a zero path velocity inside the path")
         stretch = _SegmentStretch(path_d1, path_d2, grid, sd, vmax, amax, int(config.check_samples))
-        if frame is not None:  # the frame speed is first order in s_dot: 2 samples per segment
+        if speed_frame is not None:  # the frame speed is first order in s_dot: 2 samples per segment
             cap = config.cartesian_speed_limit
             stretch = np.maximum(
                 stretch,

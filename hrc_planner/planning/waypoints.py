@@ -111,26 +111,42 @@ def MakeTimings(model: PlanningModel, settings: PlannerConfig) -> tuple[TimingCo
 
 
 def WithinHandAcceleration(waypoints: np.ndarray, reference: TimedTrajectory, timing: TimingConfig,
-                           peak_of: Callable[[TimedTrajectory], float], limit: float) -> TimedTrajectory:  # fmt: skip
+                           peak_of: Callable[[TimedTrajectory], float], limit: float,
+                           plant=None, frame: Optional[str] = None) -> TimedTrajectory:  # fmt: skip
     """`reference` (the waypoints timed with `timing`) slowed so that its hand acceleration
-    (`peak_of`, m/s^2) is at most `limit`: the faster of two, slowed uniformly (`StretchTime`:
-    speeds / k, accelerations / k^2), or timed again with the joints' acceleration limits lowered
-    by the excess (up to `HELD_REFINEMENTS` times; the speeds kept where the path is straight)
-    and what is left removed uniformly. Either way the limit holds on the samples."""
+    (`peak_of`, m/s^2) is at most `limit`: the fastest of slowed uniformly (`StretchTime`:
+    speeds / k, accelerations / k^2), timed again with the joints' acceleration limits lowered
+    by the excess (the speeds kept where the path is straight) and, given `plant` (a kinematic
+    plant of the arm alone with the hand's `frame`), timed again with each component of the
+    hand's acceleration capped by Drake's TOPP-RA (slowed only where the hand turns or speeds
+    up). Each lowers its limit by the excess up to `HELD_REFINEMENTS` times and what is left
+    is removed uniformly, so the limit holds on the samples."""
     limit = max(limit, 1e-3)
     peak = peak_of(reference)
     if peak <= limit:
         return reference
     best = StretchTime(reference, float(np.sqrt(peak / limit)))
-    for _ in range(HELD_REFINEMENTS):
-        timing = dataclasses.replace(timing, acceleration_scale=timing.acceleration_scale * min(1.0, 0.97 * limit / peak))
-        slowed = TimeParameterizePath(waypoints, timing)
-        peak = peak_of(slowed)
-        if peak <= limit:
-            break
-    if peak > limit:
-        slowed = StretchTime(slowed, float(np.sqrt(peak / limit)))
-    return slowed if slowed.duration < best.duration else best
+
+    def joints(fraction):
+        scale = timing.acceleration_scale * min(1.0, fraction)
+        return TimeParameterizePath(waypoints, dataclasses.replace(timing, acceleration_scale=scale))
+
+    def hand(fraction):
+        capped = dataclasses.replace(timing, cartesian_acceleration_limit=limit * fraction, cartesian_frame=frame,
+                                     backend="drake")  # fmt: skip
+        return TimeParameterizePath(waypoints, capped, plant=plant)
+
+    for make, fraction in [(joints, 0.97 * limit / peak)] + ([(hand, 1.4)] if plant is not None else []):
+        for _ in range(HELD_REFINEMENTS):
+            slowed = make(fraction)
+            excess = peak_of(slowed) / limit
+            if excess <= 1.0:
+                break
+            fraction *= 0.97 / excess
+        if excess > 1.0:
+            slowed = StretchTime(slowed, float(np.sqrt(excess)))
+        best = slowed if slowed.duration < best.duration else best
+    return best
 
 
 def _Union(per_mushroom: Sequence[frozenset], mushrooms) -> frozenset:
@@ -294,7 +310,8 @@ class Waypoints:
         reference = self.Reference(waypoints)
         if max_acceleration is None:
             return reference
-        return WithinHandAcceleration(waypoints, reference, self.timing, self.HandAcceleration, float(max_acceleration))
+        return WithinHandAcceleration(waypoints, reference, self.timing, self.HandAcceleration, float(max_acceleration),
+                                      self.model.TimingPlant(), self.model.G.name())  # fmt: skip
 
     def DescendReference(self, waypoints: np.ndarray) -> TimedTrajectory:
         """The straight approach [K, n] (pre-grasp ... grasp): at the free-space limits but for its
