@@ -541,6 +541,39 @@ def test_the_batched_polyline_check_agrees_with_the_edge_checks(board_model):
     assert contact.PolylineFree(Q_A[None], 0.04) == contact.ConfigFree(Q_A, 0.04)
 
 
+def test_a_search_checks_its_edges_coarsely_and_its_path_again_finely(board_model, monkeypatch):
+    static, planner = board_model.static, board_model.paths
+    fine = static.checker.edge_step_size()
+    with static.CoarseEdges(0.2):
+        assert static.checker.edge_step_size() == pytest.approx(0.2)
+    with pytest.raises(RuntimeError), static.CoarseEdges(0.2):
+        raise RuntimeError("the step comes back all the same")
+    assert static.checker.edge_step_size() == pytest.approx(fine)
+    with static.CoarseEdges(0.1 * fine):  # never finer than the checker's own
+        assert static.checker.edge_step_size() == pytest.approx(fine)
+    # The search's edges at its coarse step; the path it found once more at the fine one, and
+    # refused where that check fails.
+    edge_steps, path_steps = [], []
+    edge_free, polyline_free = static.EdgeFree, static.PolylineFree
+
+    def EdgeFree(*args):
+        edge_steps.append(static.checker.edge_step_size())
+        return edge_free(*args)
+
+    def Refused(*args):
+        path_steps.append(static.checker.edge_step_size())
+        return False
+
+    monkeypatch.setattr(static, "EdgeFree", EdgeFree)
+    monkeypatch.setattr(static, "PolylineFree", Refused)
+    assert planner._Rrt(Q_A, Q_B, 0.04) is None
+    assert edge_steps and edge_steps == pytest.approx([planner.config.search_edge_step] * len(edge_steps))
+    assert path_steps == [pytest.approx(fine)]
+    monkeypatch.setattr(static, "PolylineFree", polyline_free)
+    path = planner._Rrt(Q_A, Q_B, 0.04)
+    assert path is not None and static.PolylineFree(path, 0.04)
+
+
 def test_a_start_inside_the_padding_gets_out_around_the_board(board_model):
     """The arm inside the padding (not touching) with the straight way blocked: the padded
     planner refuses the start, the waypoints layer plans against the scene itself."""

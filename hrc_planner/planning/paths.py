@@ -47,6 +47,8 @@ class PathConfig:
     Attributes:
         padding: clearance kept from the static scene by planned paths [m].
         edge_step: joint-space step of the edge checks [rad].
+        search_edge_step: the coarser step of a search's own edge checks [rad]: its path is
+            checked again at `edge_step` (and refused where that fails).
         max_edge_checks: RRTConnect's budget per query, in edge checks (deterministic).
         time_limit_s: a backstop on one query's wall time [s].
         densify: the largest joint-space spacing of the returned waypoints [rad].
@@ -57,6 +59,7 @@ class PathConfig:
 
     padding: float = 0.005
     edge_step: float = 0.01
+    search_edge_step: float = 0.03
     max_edge_checks: int = 4000
     time_limit_s: float = 60.0
     densify: float = 0.08
@@ -231,6 +234,17 @@ class StaticChecker:
             with self.KeepingOut(boxes):
                 return not self.ConfigFree(q_arm, fingers)
 
+    @contextlib.contextmanager
+    def CoarseEdges(self, step: float):
+        """Within the block, `EdgeFree` checks at `step` (at least the checker's own step)."""
+        checker = self._active
+        fine = checker.edge_step_size()
+        checker.set_edge_step_size(max(float(step), fine))
+        try:
+            yield
+        finally:
+            checker.set_edge_step_size(fine)
+
     def ConfigFree(self, q_arm, fingers: float) -> bool:
         return bool(self._active.CheckConfigCollisionFree(self.Full(q_arm, fingers)))
 
@@ -395,15 +409,16 @@ class PathPlanner:
         deadline = time.perf_counter() + self.config.time_limit_s
         budget = self.config.max_edge_checks
         ptc = ob.PlannerTerminationCondition(lambda: checks[0] > budget or time.perf_counter() > deadline)
-        solved = ss.solve(ptc)
-        if not solved or "Exact" not in str(solved):
-            return None
-        path = ss.getSolutionPath()
-        # Shortened by step counts, not by time, so the result does not depend on the machine.
-        simplifier = og.PathSimplifier(si)
-        simplifier.ropeShortcutPath(path)
-        simplifier.reduceVertices(path)
-        simplifier.collapseCloseVertices(path)
+        with st.CoarseEdges(self.config.search_edge_step):
+            solved = ss.solve(ptc)
+            if not solved or "Exact" not in str(solved):
+                return None
+            path = ss.getSolutionPath()
+            # Shortened by step counts, not by time, so the result does not depend on the machine.
+            simplifier = og.PathSimplifier(si)
+            simplifier.ropeShortcutPath(path)
+            simplifier.reduceVertices(path)
+            simplifier.collapseCloseVertices(path)
         poly = np.stack([vec(path.getState(i)) for i in range(path.getStateCount())])
         poly[0], poly[-1] = q_start, q_goal
         return poly if st.PolylineFree(poly, fingers) else None
