@@ -184,20 +184,15 @@ class StaticChecker:
         if held is None:
             yield
             return
+        from pydrake.geometry import Sphere
+
         checker = self._active
         padding = checker.MaybeGetUniformRobotEnvironmentPadding()
         padding = checker.GetLargestPadding() if padding is None else padding
-        from pydrake.geometry import Sphere
-        from pydrake.math import RigidTransform
-
-        group = f"{self.HELD_GROUP}{len(checker.GetAllAddedCollisionShapes())}"  # nested blocks: their own
-        try:
-            for p_BS, radius in held.spheres:
-                r = max(float(radius) + float(held.margin) - padding, 0.0)
-                checker.AddCollisionShapeToBody(group, held.body, Sphere(r), RigidTransform(np.asarray(p_BS, float)))
+        shapes = [(held.body, Sphere(max(float(radius) + float(held.margin) - padding, 0.0)), np.asarray(p_BS, float))
+                  for p_BS, radius in held.spheres]  # fmt: skip
+        with self._Added(self.HELD_GROUP, shapes):
             yield
-        finally:
-            checker.RemoveAllAddedCollisionShapes(group)
 
     KEEP_OUT_GROUP = "keep_out"
 
@@ -206,19 +201,27 @@ class StaticChecker:
         """Adds world-fixed boxes ((lo, hi) corners [3] each) to the checker that is active at the
         block's start, for the checks inside the block: a volume the scene does not model but
         paths must stay out of (the robot's crate's inside, where the mushrooms it let go lie)."""
-        if not len(boxes):
+        from pydrake.geometry import Box
+
+        world = self._active.plant().world_body()
+        corners = [(np.asarray(lo, float), np.asarray(hi, float)) for lo, hi in boxes]
+        with self._Added(self.KEEP_OUT_GROUP, [(world, Box(*(hi - lo)), 0.5 * (lo + hi)) for lo, hi in corners]):
+            yield
+
+    @contextlib.contextmanager
+    def _Added(self, prefix: str, shapes: Sequence):
+        """(body, shape, p_BS [3]) added to the active checker for the block, in a group of their
+        own (nested blocks get theirs) that is removed after."""
+        if not len(shapes):
             yield
             return
-        checker = self._active
-        from pydrake.geometry import Box
         from pydrake.math import RigidTransform
 
-        group = f"{self.KEEP_OUT_GROUP}{len(checker.GetAllAddedCollisionShapes())}"
-        world = checker.plant().world_body()
+        checker = self._active
+        group = f"{prefix}{len(checker.GetAllAddedCollisionShapes())}"
         try:
-            for lo, hi in boxes:
-                lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-                checker.AddCollisionShapeToBody(group, world, Box(*(hi - lo)), RigidTransform(0.5 * (lo + hi)))
+            for body, shape, p_BS in shapes:
+                checker.AddCollisionShapeToBody(group, body, shape, RigidTransform(p_BS))
             yield
         finally:
             checker.RemoveAllAddedCollisionShapes(group)
