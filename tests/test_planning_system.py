@@ -602,3 +602,27 @@ def test_the_gate_lets_the_stipe_between_the_pads_only_on_the_straight_approach(
     assert not CF.OnTheLine(model, plan, samples)
     verdict = CF.Certify(core, st, obs, off_line, 0.0, 1.0, meeting=False)
     assert not verdict.certified and verdict.reason == "static"
+
+
+@pytest.mark.parametrize("held_out", [True, False])
+def test_a_handover_takes_a_mushroom_held_out_at_rest_not_one_held_at_the_body(model, held_out):
+    """The operator holds a picked mushroom, the hand already at rest in front of the robot
+    (no move toward it left to see): held out from the shoulder (an arm reaching out) it is an
+    offer the robot goes for; with the shoulder just behind the hand (held at the body) not."""
+    planner = MakePlanner(model, mode="handover")
+    p_base = model.p_WBase
+    hand = p_base + np.array([0.62, 0.0, 0.2])
+    shoulder = hand + np.array([0.45 if held_out else 0.15, 0.0, 0.05])
+    pose = Arm(Far(), hand + [0.25, 0.0, -0.1], hand + [0.05, 0.0, 0.0], hand, hand - [0.05, 0.0, 0.0], shoulder)
+    loop = KinematicLoop(planner, Q_HOME)
+    loop.SetInputs(grasps=[], caps=np.array([[*hand, 0.03]]), status=np.array([MushroomStatus.TAKEN_BY_OPERATOR]),
+                   predicted=Prediction(0.0, lambda t: pose), skeleton=SkeletonFrame(0.0, pose, PICKING_21))  # fmt: skip
+    for k in range(3):
+        loop.Step(0.1 * k)
+    if held_out:
+        assert loop.state.target == 0 and loop.state.mode == Mode.APPROACH
+        grasp = loop.state.target_plan.X_WG  # standoff in front of the hand, pointing at it
+        np.testing.assert_allclose(grasp.translation() + planner.settings.handover_standoff * grasp.rotation().col(2),
+                                   hand, atol=1e-6)  # fmt: skip
+    else:
+        assert loop.state.target is None and loop.state.mode == Mode.IDLE

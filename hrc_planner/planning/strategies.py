@@ -36,6 +36,10 @@ from hrc_planner.planning.types import ON_ITS_BAG, Intent, Mode, MushroomStatus,
 
 _log = logging.getLogger(__name__)
 ON_BAG, TAKEN = MushroomStatus.ON_BAG, MushroomStatus.TAKEN_BY_OPERATOR
+SHOULDER_OF = {"r_hand": "r_shoulder", "l_hand": "l_shoulder"}
+# A hand at rest this far from its shoulder (horizontally) holds something out: an arm hanging
+# or bent at the body keeps the hand within about 0.3 m of the shoulder [m].
+HANDOVER_HELD_OUT_M = 0.35
 
 # (mushroom, waypoints, meeting time or None): what a strategy starts a pick with.
 Choice = tuple
@@ -392,7 +396,8 @@ class Handover(Strategy):
 
     def Choose(self, core, st, obs, q_cmd, *, reselect=False):
         """(held mushroom, plan, rest time) when the operator holds a picked mushroom and a
-        predicted hand comes to rest within reach, or None.
+        predicted hand comes to rest within reach, moved toward the robot or held out from the
+        shoulder (`HANDOVER_HELD_OUT_M`: a hand already at rest offers too), or None.
 
         The grasp frame is `handover_standoff` in front of the resting hand, toward the robot's
         base, with its approach axis pointing at the hand (any roll about it).
@@ -412,11 +417,15 @@ class Handover(Strategy):
             if t_rest is None:
                 continue
             x0 = x[np.all(np.isfinite(x), axis=1)][0]
-            offered = np.linalg.norm(x0 - base) - np.linalg.norm(p - base)
-            if np.linalg.norm(p - base) > 0.8 or offered < 0.05:
+            offered = np.linalg.norm(x0 - base) - np.linalg.norm(p - base)  # moved toward the robot
+            held_out = 0.0  # the hand at rest held out from its shoulder [m]
+            if SHOULDER_OF[h] in pred.joint_names:
+                k = int(np.argmin(np.abs(np.asarray(pred.times) - t_rest)))
+                held_out = float(np.nan_to_num(np.linalg.norm((p - pred.joints[k, pred.joint_names.index(SHOULDER_OF[h])])[:2])))
+            if np.linalg.norm(p - base) > 0.8 or (offered < 0.05 and not held_out >= HANDOVER_HELD_OUT_M):
                 continue
-            if best is None or offered > best[2]:
-                best = (t_rest, p, offered)
+            if best is None or max(offered, held_out) > best[2]:
+                best = (t_rest, p, max(offered, held_out))
         if best is None:
             return None
         t_rest, p, _ = best
