@@ -17,10 +17,17 @@ another. The planner is driven by
 TRUE future as its prediction (exact prediction), and the separation is measured against the
 operator's TRUE motion every 20 ms with the robot's collision spheres.
 
+After them, `--handover-scenes` run the planner in "handover" mode (their own random stream):
+the operator holds a mushroom it has picked and offers it (`HandOffer`: the right hand moves
+with minimum jerk from beside its body to a point at the robot's reach, random start 1-2 s and
+duration 0.9-1.6 s, and holds it there).
+
 Metrics: success (co-picking: the robot grips the operator's target before it is detached;
-independent: the robot grips a mushroom the operator does not take), contact-free rate,
-minimum separation, meeting-time error (co-picking: the gripper reaching its grasp vs the
-operator's grip event), and replanning times. The baseline (`planning/kto_baseline.py`,
+independent: the robot grips a mushroom the operator does not take; hand-over: the robot grips
+the offered mushroom with the hand held out, within 2 cm of where it stops), contact-free rate,
+minimum separation, meeting-time error (the gripper reaching its grasp vs, co-picking, the
+operator's grip event or, hand-over, the hand settling within 1 cm of where it stops), and
+replanning and path-planning times. The baseline (`planning/kto_baseline.py`,
 Drake's KinematicTrajectoryOptimization solved from scratch) replans the same first approach of
 the first `--baseline-scenes` co-picking scenes at a few ticks. The last line is one JSON object.
 """
@@ -40,32 +47,31 @@ from hrc_planner.errors import JsonText
 
 # Draws of the robot's start per scene until one is free of the static scene.
 START_DRAWS = 50
+# A hand-over: the offering hand has settled within OFFER_SETTLED_M of its end (the meeting time
+# the error is measured against); a grip counts while the hand is within OFFER_HELD_M of it.
+OFFER_SETTLED_M, OFFER_HELD_M = 0.01, 0.02
 
 
-class MinimumJerkReach:
-    """A synthetic operator for the co-picking scenes: the right hand makes one minimum-jerk
-    reach to the far side of a mushroom's stipe (seen from the robot's grasp), grips it at
-    `t_arrive`, detaches it `hold_s` later and stays; the arm chain moves rigidly with the hand,
-    the shoulder and the trunk stand behind it. Same interface as `PickingOperator` where the
-    bench uses it (`update`, `pose`, `poses`, `current_target`, `reach_start_time`).
-    """
+class _OneHandOperator:
+    """A synthetic operator whose right hand makes one minimum-jerk move from `hand_start` to
+    `hand_end`, starting at `reach_start_time` and taking `duration`, and stays; the arm chain
+    moves rigidly with the hand, the shoulder and the trunk stand behind it (along `zh`, the
+    horizontal direction from the hand to the body). Same interface as `PickingOperator` where
+    the bench uses it (`update`, `pose`, `poses`, `current_target`, `reach_start_time`); it
+    reports `events` [(kind, time, mushroom)] as their times pass."""
 
-    def __init__(self, target: int, p_grasp, z_grasp, rng, hold_s: float = 1.0):
+    def __init__(self, target: int, hand_start, hand_end, zh, reach_start_time: float, duration: float, events):
         import collections
 
         from hrc_planner.skeleton.joints import PICKING_21
 
-        self._Event = collections.namedtuple("Event", "kind time mushroom_id")
+        Event = collections.namedtuple("Event", "kind time mushroom_id")
         self.current_target = target
-        z = np.asarray(z_grasp, float)
-        zh = np.array([z[0], z[1], 0.0]) / max(np.linalg.norm(z[:2]), 1e-9)
-        up = np.array([0.0, 0.0, 1.0])
-        self.hand_end = np.asarray(p_grasp, float) + 0.14 * z
-        self.hand_start = self.hand_end + rng.uniform(0.2, 0.3) * zh - rng.uniform(0.25, 0.4) * up
-        self.reach_start_time = float(rng.uniform(1.0, 2.0))
-        self.duration = float(rng.uniform(1.2, 2.2))
+        self.hand_start, self.hand_end = np.asarray(hand_start, float), np.asarray(hand_end, float)
+        self.reach_start_time, self.duration = float(reach_start_time), float(duration)
         self.t_arrive = self.reach_start_time + self.duration
-        self.t_detach = self.t_arrive + hold_s
+        zh = np.asarray(zh, float)
+        up = np.array([0.0, 0.0, 1.0])
         h = self.hand_end
         S = h + 0.45 * zh + 0.05 * up
         J = {n: i for i, n in enumerate(PICKING_21)}
@@ -82,7 +88,7 @@ class MinimumJerkReach:
             base[J[f"{side}_knee"]] = base[J[f"{side}_hip"]] - 0.45 * up
             base[J[f"{side}_ankle"]] = base[J[f"{side}_hip"]] - 0.85 * up
         self._base, self._J, self._up, self._zh = base, J, up, zh
-        self._events = [self._Event("grip", self.t_arrive, target), self._Event("detach", self.t_detach, target)]
+        self._events = [Event(kind, float(t), m) for kind, t, m in events]
         self._t = -np.inf
 
     def _hand(self, t):
@@ -107,6 +113,52 @@ class MinimumJerkReach:
         out = [e for e in self._events if self._t < e.time <= t]
         self._t = t
         return out
+
+
+class MinimumJerkReach(_OneHandOperator):
+    """The co-picking scenes' operator: the right hand reaches to the far side of a mushroom's
+    stipe (seen from the robot's grasp), grips it at `t_arrive`, detaches it `hold_s` later."""
+
+    def __init__(self, target: int, p_grasp, z_grasp, rng, hold_s: float = 1.0):
+        z = np.asarray(z_grasp, float)
+        zh = np.array([z[0], z[1], 0.0]) / max(np.linalg.norm(z[:2]), 1e-9)
+        up = np.array([0.0, 0.0, 1.0])
+        hand_end = np.asarray(p_grasp, float) + 0.14 * z
+        hand_start = hand_end + rng.uniform(0.2, 0.3) * zh - rng.uniform(0.25, 0.4) * up
+        t0, duration = float(rng.uniform(1.0, 2.0)), float(rng.uniform(1.2, 2.2))
+        t_arrive = t0 + duration
+        super().__init__(target, hand_start, hand_end, zh, t0, duration,
+                         [("grip", t_arrive, target), ("detach", t_arrive + hold_s, target)])  # fmt: skip
+        self.t_detach = t_arrive + hold_s
+
+
+class HandOffer(_OneHandOperator):
+    """The hand-over scenes' operator: it holds mushroom `target` (picked before the scene: the
+    scene starts with it taken by the operator) and offers it to the robot, the right hand moving from beside
+    its body to a point in the aisle between them, at the robot's reach (0.6-0.66 m from the
+    robot's base toward the operator's side, up to 0.1 m toward the shelf, 0.1-0.3 m above the
+    base, the body facing the robot within 20 degrees), arriving at `t_arrive` and holding
+    it there. (Nearer the base the gripper, level, cannot come at the hand.)"""
+
+    def __init__(self, target: int, p_base, rng):
+        yaw = np.pi + rng.uniform(-0.35, 0.35)  # from the robot's base toward the operator
+        zh = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        up = np.array([0.0, 0.0, 1.0])
+        hand_end = (np.asarray(p_base, float) + rng.uniform(0.6, 0.66) * zh + [0.0, rng.uniform(0.0, 0.1), 0.0]
+                    + rng.uniform(0.1, 0.3) * up)  # fmt: skip
+        hand_start = hand_end + rng.uniform(0.2, 0.3) * zh - rng.uniform(0.2, 0.35) * up
+        t0, duration = float(rng.uniform(1.0, 2.0)), float(rng.uniform(0.9, 1.6))
+        # The hand has settled where it stays within OFFER_SETTLED_M of its end: the planner's
+        # own test of a hand at rest (`handover_rest_tolerance`).
+        fine = np.linspace(0.0, 1.0, 2001)
+        left = np.linalg.norm(hand_end - hand_start) * (1.0 - (10 * fine**3 - 15 * fine**4 + 6 * fine**5))
+        t_settled = t0 + duration * float(fine[np.argmax(left <= OFFER_SETTLED_M)])
+        super().__init__(target, hand_start, hand_end, zh, t0, duration, [("offer", t_settled, target)])
+        self.t_settled = t_settled
+
+    def Offered(self, t: float) -> bool:
+        """The hand is within OFFER_HELD_M of where it holds the mushroom out."""
+        return bool(np.linalg.norm(self._hand(t) - self.hand_end) <= OFFER_HELD_M)
 
 
 def _Percentile(x, q):
@@ -149,7 +201,7 @@ def MakeBench(horizon_s: float = 4.0) -> Bench:
     n_mush = len(caps)
     X_WDrop = model.X_WG(core.q_drop)
     planners = {}
-    for mode in ("co_picking", "independent"):
+    for mode in ("co_picking", "independent", "handover"):
         planners[mode] = PlannerSystem(
             # The synthetic hand stops 0.14 m beyond the grasp: it reaches within 0.16 m.
             model, body, dataclasses.replace(base.settings, mode=mode, co_picking_reach_radius=0.16),
@@ -187,8 +239,9 @@ def RunScene(
     lead_s: float = 3.0,
     baseline_cases: Optional[list] = None,
     baseline_scenes: int = 0,
+    mode: Optional[str] = None,
 ) -> dict:
-    """Runs scene `scene` (even: co-picking, odd: independent), drawing its operator and start
+    """Runs scene `scene` (`mode`, or by default even: co-picking, odd: independent), drawing its operator and start
     from `rng`. Returns its result (mode, success, contact_free, min_sep, meet_err,
     static_contacts, protective_stops) plus the scene's `replan_ms`, `path_ms` and `tick_ms`
     lists and its `trace`; appends baseline problems to `baseline_cases` (the first
@@ -210,13 +263,15 @@ def RunScene(
     reachable, target, op0 = bench.reachable, bench.target, bench.station.operator
     kin, kctx = model.kinematics, model.plant_context
     replan_ms, path_ms, tick_ms = [], [], []
-    mode = "co_picking" if scene % 2 == 0 else "independent"
+    mode = mode or ("co_picking" if scene % 2 == 0 else "independent")
     planner = bench.planners[mode]
     available = np.ones(n_mush, bool)
     if mode == "co_picking":
         m = reachable[int(rng.integers(len(reachable)))]
         X = target(m).X_WG
         op = MinimumJerkReach(m, X.translation(), X.rotation().col(2), rng)
+    elif mode == "handover":
+        op = HandOffer(int(rng.integers(n_mush)), model.p_WBase, rng)
     else:
         op = PickingOperator(bench.op_cfg, op0.targets, op0.approach_dirs, seed=int(rng.integers(1 << 30)))
     op.update(0.0, available)
@@ -229,6 +284,8 @@ def RunScene(
         if model.contact.ConfigFree(q0, 0.04):
             break
     status = np.full(n_mush, ON_BAG)
+    if mode == "handover":
+        status[op.current_target] = TAKEN_BY_OPERATOR  # in the operator's hand
     loop = KinematicLoop(planner, q0)
     loop.SetInputs(grasps=grasps, caps=caps, status=status)
     op_target = op.current_target
@@ -243,7 +300,7 @@ def RunScene(
     for k in range(n_ticks):
         t = t0 + k * tick
         for e in op.update(t, status == ON_BAG if mode == "independent" else available & (status == ON_BAG)):
-            if e.kind == "grip" and t_grip_op is None:
+            if e.kind in ("grip", "offer") and t_grip_op is None:
                 t_grip_op = e.time
                 op_target = e.mushroom_id
             if e.kind == "detach" and status[e.mushroom_id] == ON_BAG:
@@ -299,16 +356,18 @@ def RunScene(
                 if np.linalg.norm(model.X_WG(q).translation() - grasp) < 0.001:
                     arrived_at = tau
         done_co = mode == "co_picking" and gripped_at is not None and status[robot_target] != ON_BAG
-        if done_co or (mode == "independent" and gripped_at is not None):
+        if done_co or (mode != "co_picking" and gripped_at is not None):
             break
         if mode == "co_picking" and t_grip_op is not None and status[op_target] != ON_BAG and gripped_at is None:
             break  # the operator detached it before the robot held it
     if mode == "co_picking":
         success = gripped_at is not None and robot_target == op_target
+    elif mode == "handover":  # gripped the offered mushroom with the hand held out
+        success = gripped_at is not None and robot_target == op_target and op.Offered(gripped_at)
     else:
         success = gripped_at is not None and robot_target != op.current_target
     meet_err = None
-    if mode == "co_picking" and success and arrived_at is not None and t_grip_op is not None:
+    if mode != "independent" and success and arrived_at is not None and t_grip_op is not None:
         meet_err = abs(arrived_at - t_grip_op)
     summary = (f"scene {scene} {mode} op_target={op_target} t_grip_op={t_grip_op} robot={robot_target} "
                f"gripped={gripped_at} arrived={arrived_at} sep={min_sep:.3f} static={static_contacts}"
@@ -322,6 +381,7 @@ def RunScene(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=200)
+    parser.add_argument("--handover-scenes", type=int, default=50, help="hand-over scenes after --scenes")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--baseline-scenes", type=int, default=4)
     parser.add_argument("--max-episode-s", type=float, default=8.0)
@@ -329,8 +389,8 @@ def main() -> None:
     parser.add_argument("--lead-s", type=float, default=3.0, help="episode start before the reach [s]")
     parser.add_argument("--verbose", action="store_true", help="print one line per scene")
     args = parser.parse_args()
-    if args.scenes < 1:
-        parser.error("--scenes must be >= 1")
+    if args.scenes < 1 or args.handover_scenes < 0:
+        parser.error("--scenes must be >= 1 and --handover-scenes >= 0")
 
     from tqdm import tqdm
 
@@ -348,9 +408,13 @@ def main() -> None:
     baseline_ms = []
     baseline_cases = []
     wall0 = time.perf_counter()
-    for scene in tqdm(range(args.scenes), desc="scenes"):
-        result = RunScene(bench, scene, rng, max_episode_s=args.max_episode_s, lead_s=args.lead_s,
-                          baseline_cases=baseline_cases, baseline_scenes=args.baseline_scenes)  # fmt: skip
+    # The hand-over scenes draw from a stream of their own: the first --scenes stay as they were.
+    handover_rng = np.random.default_rng([args.seed, 1])
+    for scene in tqdm(range(args.scenes + args.handover_scenes), desc="scenes"):
+        handover = scene >= args.scenes
+        result = RunScene(bench, scene, handover_rng if handover else rng, max_episode_s=args.max_episode_s,
+                          lead_s=args.lead_s, baseline_cases=baseline_cases, baseline_scenes=args.baseline_scenes,
+                          mode="handover" if handover else None)  # fmt: skip
         replan_ms += result.pop("replan_ms")
         path_ms += result.pop("path_ms")
         tick_ms += result.pop("tick_ms")
@@ -373,16 +437,25 @@ def main() -> None:
         xs = [r[key] for r in results if sel(r)]
         return float(np.mean(xs)) if xs else float("nan")
 
-    meet = [r["meet_err"] * 1e3 for r in results if r["meet_err"] is not None]
+    def meeting(mode):
+        return [r["meet_err"] * 1e3 for r in results if r["meet_err"] is not None and r["mode"] == mode]
+
+    def of(mode):
+        return lambda r: r["mode"] == mode
+
+    meet, meet_handover = meeting("co_picking"), meeting("handover")
     rows = [
-        ("scenes (co-picking / independent)", f"{len(results)} ({sum(r['mode'] == 'co_picking' for r in results)} / "
-                                              f"{sum(r['mode'] == 'independent' for r in results)})"),
-        ("success rate (all / co-picking / independent)",
-         f"{rate('success'):.3f} / {rate('success', lambda r: r['mode'] == 'co_picking'):.3f} / "
-         f"{rate('success', lambda r: r['mode'] == 'independent'):.3f}"),
+        ("scenes (co-picking / independent / hand-over)",
+         f"{len(results)} ({sum(map(of('co_picking'), results))} / {sum(map(of('independent'), results))} / "
+         f"{sum(map(of('handover'), results))})"),
+        ("success rate (all / co-picking / independent / hand-over)",
+         f"{rate('success'):.3f} / {rate('success', of('co_picking')):.3f} / "
+         f"{rate('success', of('independent')):.3f} / {rate('success', of('handover')):.3f}"),
         ("contact-free rate (true motion)", f"{rate('contact_free'):.3f}"),
         ("min separation [m]", f"{min(r['min_sep'] for r in results):.3f}"),
-        ("meeting-time error p50 / p90 [ms] (n)", f"{_Percentile(meet, 50):.0f} / {_Percentile(meet, 90):.0f} ({len(meet)})"),
+        ("meeting-time error p50 / p90 [ms] (n): co-picking",
+         f"{_Percentile(meet, 50):.0f} / {_Percentile(meet, 90):.0f} ({len(meet)})"),
+        ("  hand-over", f"{_Percentile(meet_handover, 50):.0f} / {_Percentile(meet_handover, 90):.0f} ({len(meet_handover)})"),
         ("static contacts (episodes) / protective stops", f"{sum(r['static_contacts'] for r in results)} / "
                                                           f"{sum(r['protective_stops'] for r in results)}"),
         ("path planning p50 / p99 [ms] (queries)",
@@ -400,7 +473,12 @@ def main() -> None:
     print(JsonText({
         "scenes": len(results), "success_rate": rate("success"), "contact_free_rate": rate("contact_free"),
         "min_separation_m": min(r["min_sep"] for r in results),
-        "meeting_time_error_ms_p50": _Percentile(meet, 50), "replan_ms_p50": _Percentile(replan_ms, 50),
+        "meeting_time_error_ms_p50": _Percentile(meet, 50), "meeting_time_error_ms_p90": _Percentile(meet, 90),
+        "co_picking_success_rate": rate("success", of("co_picking")),
+        "independent_success_rate": rate("success", of("independent")),
+        "handover_scenes": sum(map(of("handover"), results)), "handover_success_rate": rate("success", of("handover")),
+        "handover_meeting_time_error_ms_p50": _Percentile(meet_handover, 50),
+        "handover_meeting_time_error_ms_p90": _Percentile(meet_handover, 90), "replan_ms_p50": _Percentile(replan_ms, 50),
         "replan_ms_p99": _Percentile(replan_ms, 99), "baseline_replan_ms_p50": _Percentile(baseline_ms, 50),
         "robot_static_contacts": sum(r["static_contacts"] for r in results),
         "protective_stops": sum(r["protective_stops"] for r in results),
