@@ -47,8 +47,9 @@ def test_default_seed0_60s(tmp_path):
 
 @pytest.mark.slow
 def test_bench_planner_smoke():
-    summary = _LastJson([sys.executable, "bench/planner.py", "--scenes", "2", "--baseline-scenes", "0"], 900)
-    assert summary["scenes"] == 2 and 0.0 <= summary["success_rate"] <= 1.0
+    summary = _LastJson([sys.executable, "bench/planner.py", "--scenes", "2", "--handover-scenes", "1",
+                         "--baseline-scenes", "0"], 900)  # fmt: skip
+    assert summary["scenes"] == 3 and summary["handover_scenes"] == 1 and 0.0 <= summary["success_rate"] <= 1.0
     assert summary["path_queries"] >= 1 and summary["path_ms_p50"] > 0.0
 
 
