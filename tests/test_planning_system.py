@@ -626,3 +626,22 @@ def test_a_handover_takes_a_mushroom_held_out_at_rest_not_one_held_at_the_body(m
                                    hand, atol=1e-6)  # fmt: skip
     else:
         assert loop.state.target is None and loop.state.mode == Mode.IDLE
+
+
+def test_a_carry_whose_capped_timing_fails_keeps_the_other_timings(model, monkeypatch):
+    import hrc_planner.planning.waypoints as W
+
+    wp = MakePlanner(model).core.waypoints
+    waypoints = np.stack([Q_HOME, Q_HOME + np.array([0.9, 0.3, 0.0, 0.3, 0.0, -0.3, 0.5])])
+    expected = wp.HeldReference(waypoints, 4.0)
+    timed = W.TimeParameterizePath
+
+    def Failing(waypoints, config, **kwargs):
+        if config.cartesian_acceleration_limit is not None:
+            raise RuntimeError("Drake Toppra found no feasible path parameterisation")
+        return timed(waypoints, config, **kwargs)
+
+    monkeypatch.setattr(W, "TimeParameterizePath", Failing)
+    slow = wp.HeldReference(waypoints, 4.0)
+    assert wp.HandAcceleration(slow) <= 4.0 * 1.01
+    assert slow.duration >= expected.duration - 1e-9  # no faster than with the capped timing

@@ -53,6 +53,10 @@ HAND_ACCELERATION_STEP_S = 0.01
 # A carry's reference is timed again with lower joint accelerations this many times at most
 # before what is left of its excess hand acceleration is removed uniformly.
 HELD_REFINEMENTS = 2
+# The per-component cap on the hand's acceleration a carry's timing starts from, as a multiple of
+# the limit on its norm: three components at the cap make a norm sqrt(3) times it, one alone
+# the cap; it comes down by the excess measured on the samples (`WithinHandAcceleration`).
+HAND_CAP_START = 1.4
 # What a grasp candidate's quality is worth against travel when the candidates of one mushroom
 # are ranked [s per unit of quality]: a grasp 0.1 less likely to hold is taken for 0.1 s less.
 QUALITY_SECONDS = 1.0
@@ -136,9 +140,13 @@ def WithinHandAcceleration(waypoints: np.ndarray, reference: TimedTrajectory, ti
                                      backend="drake")  # fmt: skip
         return TimeParameterizePath(waypoints, capped, plant=plant)
 
-    for make, fraction in [(joints, 0.97 * limit / peak)] + ([(hand, 1.4)] if plant is not None else []):
+    for make, fraction in [(joints, 0.97 * limit / peak)] + ([(hand, HAND_CAP_START)] if plant is not None else []):
         for _ in range(HELD_REFINEMENTS):
-            slowed = make(fraction)
+            try:
+                slowed = make(fraction)
+            except RuntimeError:  # no parameterisation found under this cap: the others stand
+                slowed, excess = best, 1.0
+                break
             excess = peak_of(slowed) / limit
             if excess <= 1.0:
                 break
