@@ -50,7 +50,9 @@ class PathConfig:
         search_edge_step: the coarser step of a search's own edge checks [rad]: its path is
             checked again at `edge_step` (and refused where that fails).
         max_edge_checks: RRTConnect's budget per query, in edge checks (deterministic).
-        time_limit_s: a backstop on one query's wall time [s].
+        time_limit_s: a backstop on one query's wall time [s], far beyond what the budget costs
+            (4000 checks at 5-15 ms each here): a search ended by the clock depends on the
+            machine's load, one ended by its budget does not.
         densify: the largest joint-space spacing of the returned waypoints [rad].
         seed: OMPL's random seed (fixed: the same query gives the same path).
         searches: RRTConnect searches per query whose straight edge is blocked; the fastest of
@@ -61,7 +63,7 @@ class PathConfig:
     edge_step: float = 0.01
     search_edge_step: float = 0.03
     max_edge_checks: int = 4000
-    time_limit_s: float = 60.0
+    time_limit_s: float = 600.0
     densify: float = 0.08
     seed: int = 1
     searches: int = 2
