@@ -418,11 +418,12 @@ class Handover(Strategy):
                 continue
             x0 = x[np.all(np.isfinite(x), axis=1)][0]
             offered = np.linalg.norm(x0 - base) - np.linalg.norm(p - base)  # moved toward the robot
-            held_out = 0.0  # the hand at rest held out from its shoulder [m]
+            held_out = 0.0  # the hand at rest held out from its shoulder [m] (0 where not seen)
             if SHOULDER_OF[h] in pred.joint_names:
                 k = int(np.argmin(np.abs(np.asarray(pred.times) - t_rest)))
-                held_out = float(np.nan_to_num(np.linalg.norm((p - pred.joints[k, pred.joint_names.index(SHOULDER_OF[h])])[:2])))
-            if np.linalg.norm(p - base) > 0.8 or (offered < 0.05 and not held_out >= HANDOVER_HELD_OUT_M):
+                shoulder = pred.joints[k, pred.joint_names.index(SHOULDER_OF[h])]
+                held_out = float(np.nan_to_num(np.linalg.norm((p - shoulder)[:2])))
+            if np.linalg.norm(p - base) > 0.8 or (offered < 0.05 and held_out < HANDOVER_HELD_OUT_M):
                 continue
             if best is None or max(offered, held_out) > best[2]:
                 best = (t_rest, p, max(offered, held_out))
