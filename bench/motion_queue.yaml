@@ -22,8 +22,8 @@ short: &short  # the ablation budget: 15 epochs, same schedule shape
   keep_best: true
   patience: null
   max_minutes: null
-seeds: &seeds  # repeated runs: 20 epochs each
-  optim: {lr: 0.002, batch_size: 32, steps: 7340, warmup_steps: 300, final_lr_ratio: 0.02, weight_decay: 1.0e-5}
+seeds: &seeds  # repeated runs: 10 epochs each (a shorter budget than the shipped models' 60)
+  optim: {lr: 0.002, batch_size: 32, steps: 3670, warmup_steps: 300, final_lr_ratio: 0.02, weight_decay: 1.0e-5}
   augment: {mirror: 0.5, rotate_deg: 0.0}
   loss: {velocity: 1.0, bone: 0.0}
   checkpoint_every: 367
@@ -82,7 +82,7 @@ runs:
   - name: abl_full_batch64   # cheaper per window? same epochs at batch 64
     config: *astgcn
     set: {<<: *short, optim: {lr: 0.003, batch_size: 64, steps: 2760, warmup_steps: 150, final_lr_ratio: 0.02, weight_decay: 1.0e-5}, checkpoint_every: 184, eval_every: 184, out_dir: runs/motion/ablation/full_batch64}
-  # 5. repeated runs: 5 seeds of the shipped ASTGCN and of the strongest baseline, 20 epochs
+  # 5. repeated runs: 5 seeds of the shipped ASTGCN and of the strongest baseline, 10 epochs
   - {name: seed_astgcn_0, config: *astgcn, set: {<<: *seeds, seed: 0, out_dir: runs/motion/seeds/astgcn_cmu/s0}}
   - {name: seed_simlpe_0, config: hrc_planner/motion/configs/cmu_simlpe.yaml, set: {<<: *seeds, seed: 0, out_dir: runs/motion/seeds/simlpe_cmu/s0}}
   - {name: seed_astgcn_1, config: *astgcn, set: {<<: *seeds, seed: 1, out_dir: runs/motion/seeds/astgcn_cmu/s1}}
@@ -93,7 +93,7 @@ runs:
   - {name: seed_simlpe_3, config: hrc_planner/motion/configs/cmu_simlpe.yaml, set: {<<: *seeds, seed: 3, out_dir: runs/motion/seeds/simlpe_cmu/s3}}
   - {name: seed_astgcn_4, config: *astgcn, set: {<<: *seeds, seed: 4, out_dir: runs/motion/seeds/astgcn_cmu/s4}}
   - {name: seed_simlpe_4, config: hrc_planner/motion/configs/cmu_simlpe.yaml, set: {<<: *seeds, seed: 4, out_dir: runs/motion/seeds/simlpe_cmu/s4}}
-  # 6. the paper-size configuration (64 channels x 6 units, 0.23 M parameters), 20 epochs
+  # 6. the paper-size configuration (64 channels x 6 units, 0.23 M parameters), 10 epochs
   - name: astgcn_cmu_paper
     config: hrc_planner/motion/configs/cmu_astgcn_paper.yaml
     set: {<<: *seeds, out_dir: runs/motion/astgcn_cmu_paper_e20}

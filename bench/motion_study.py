@@ -48,12 +48,14 @@ def promote(opt: str, params: list[dict], values: list[float], k: int, steps: in
     order = [int(i) for i in np.argsort(values)[:k] if math.isfinite(values[i])]
     rows = []
     for rank, i in enumerate(order):
-        if rank in done and done[rank]["source_index"] == i:
+        # records without "trained_steps" come from before the objective honoured max_steps
+        # (they trained 300 steps, not `steps`): trained again
+        if rank in done and done[rank]["source_index"] == i and done[rank].get("trained_steps") == steps:
             rows.append(done[rank])
             continue
         t0 = time.process_time()
         v = objective(params[i], seed=seed)
-        rec = {"index": rank, "source_index": i, "params": params[i], "low_fidelity": values[i], "value": v, "steps": steps, "cpu_s": round(time.process_time() - t0, 1)}
+        rec = {"index": rank, "source_index": i, "params": params[i], "low_fidelity": values[i], "value": v, "steps": steps, "trained_steps": steps, "cpu_s": round(time.process_time() - t0, 1)}
         with open(path, "a") as f:
             f.write(json.dumps(rec) + "\n")
         rows.append(rec)

@@ -98,6 +98,21 @@ def test_tune_objective(bench_root):
         astgcn_objective({"learning_rate": 1.0}, seed=0, data_root=bench_root.parent)
 
 
+@pytest.mark.parametrize(("params_steps", "max_steps", "trained"), [(None, None, 300), (None, 1200, 1200), (None, 7, 7), (50, 1200, 50), (5000, 1200, 1200), (40, None, 40)])
+def test_tune_objective_trains_max_steps_steps(monkeypatch, bench_root, params_steps, max_steps, trained):
+    # a multi-fidelity promotion passes max_steps=1200 to configurations tuned at 300: they train 1200
+    import hrc_planner.motion.tune_objective as tob
+
+    seen = []
+    monkeypatch.setattr(tob, "train", lambda cfg, ds, progress: seen.append(cfg.optim.steps) or {"val": {"average": {"80": 1.0}}})
+    monkeypatch.setattr(tob, "val_score", lambda avg: 1.0)
+    params = {"lr": 1e-3, "batch_size": 8, "layers": 1, "dropout": 0.0, "channels": 8}
+    if params_steps is not None:
+        params["steps"] = params_steps
+    tob.astgcn_objective(params, seed=0, data_root=bench_root.parent, max_steps=max_steps)
+    assert seen == [trained]
+
+
 def test_wide_tune_objective_uses_the_long_run_practices_and_caps_parameters(bench_root):
     from hrc_planner.tuning.objectives import ASTGCN_WIDE_SPACE, make_objective
 

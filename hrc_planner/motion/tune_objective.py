@@ -48,7 +48,7 @@ def astgcn_objective(
             "reduce_dim", "attn_reduction", "temporal_kernel", "weight_decay", "steps".
         seed: training seed.
         data_root: folder holding `cmu_mocap_convseq2seq` (default: the project data root).
-        max_steps: cap on the training steps (default 300, or params["steps"]).
+        max_steps: the training steps (default 300); with params["steps"], the cap on them.
         base_config: a training YAML (relative paths from the repository) whose model,
             augmentation, loss and occlusion settings the run starts from; None: 32 x 4
             channels and the plain training defaults.
@@ -63,9 +63,10 @@ def astgcn_objective(
     unknown = set(params) - _TRAIN_KEYS - _MODEL_KEYS - {"steps"}
     if unknown:
         raise ValueError(f"astgcn_objective: unknown parameter(s) {sorted(unknown)}")
-    steps = int(params.get("steps", DEFAULT_STEPS))
-    if max_steps is not None:
-        steps = min(steps, int(max_steps))
+    if "steps" in params:
+        steps = int(params["steps"]) if max_steps is None else min(int(params["steps"]), int(max_steps))
+    else:
+        steps = DEFAULT_STEPS if max_steps is None else int(max_steps)
     root = str(pathlib.Path(data_root) / "cmu_mocap_convseq2seq") if data_root is not None else None
     if base_config is not None:
         path = pathlib.Path(base_config)
