@@ -754,3 +754,47 @@ def test_a_query_that_ignores_bodies_keeps_the_checkers_padding(board_model):
         with m.static.Ignoring(ignore), m.contact.Ignoring(ignore):
             assert not m.static.ConfigFree(q, 0.04)
             assert m.contact.ConfigFree(q, 0.04)
+
+
+def test_a_carry_goes_on_down_into_the_crate_without_a_stop_where_that_is_quicker(crate_core):
+    """The carry from home to the drop pose over the crate, its mushroom in the hand: joined to
+    the way down (`LoweredCarry`), the reference ends at the release pose `ReleasePose` gives,
+    quicker than the carry plus LOWER's straight line down by at least LOWER_GAIN_S, within the
+    carry's hand acceleration limit, and every sample of it clear of the static scene; without a
+    crate it is left as it is."""
+    from hrc_planner.planning.task import CLOSED_FINGER, LOWER_GAIN_S, LoweredCarry
+
+    core, lo, hi = crate_core
+    wp, model = core.waypoints, core.model
+    waypoints = wp.Path(Q_HOME, core.q_drop, fingers=CLOSED_FINGER)
+    assert waypoints is not None
+    limit = 8.0
+    carry = wp.HeldReference(waypoints, limit)
+    p_G = model.X_WG(Q_HOME).translation()
+    held = np.array([*(p_G + [0.0, 0.0, -0.03]), 0.025])  # its cap below the pads
+    obs = Observation(time=0.0, q=Q_HOME, fingers=np.array([0.006, 0.006]), caps=held[None],
+                      status=np.array([MushroomStatus.HELD_BY_ROBOT]), tops=np.zeros(0))  # fmt: skip
+    st = PlannerState(mode=Mode.CARRY, target=0)
+    release = core.ReleasePose(PlannerState(mode=Mode.CARRY, target=0), obs, waypoints[-1])
+    assert release is not None
+    separate = carry.duration + wp.HeldReference(np.stack([waypoints[-1], release[1]]), limit).duration
+    saved = core.carry_accelerations
+    core.carry_accelerations = [limit]
+    try:
+        lowered = LoweredCarry(core, st, obs, waypoints, carry)
+    finally:
+        core.carry_accelerations = saved
+    assert lowered is not None
+    np.testing.assert_allclose(st.lower_to, release[1])
+    np.testing.assert_allclose(st.exit_via, release[0])
+    np.testing.assert_allclose(lowered.value(lowered.duration), release[1], atol=1e-9)
+    assert lowered.duration <= separate - LOWER_GAIN_S, (lowered.duration, separate)
+    assert wp.HandAcceleration(lowered) <= 1.05 * limit
+    times = np.arange(0.0, lowered.duration, 0.01)
+    assert all(model.static.ConfigFree(q, CLOSED_FINGER) for q in lowered.sample_positions(times))
+    saved = core.crate_box
+    core.crate_box = None
+    try:
+        assert LoweredCarry(core, PlannerState(mode=Mode.CARRY, target=0), obs, waypoints, carry) is None
+    finally:
+        core.crate_box = saved

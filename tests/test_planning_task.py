@@ -409,15 +409,20 @@ def test_handover_carries_after_the_grip_without_a_detach():
 def test_meeting_modes_end_a_phase_only_at_the_meeting_pose():
     st = PlannerState(mode=Mode.APPROACH, target=0, target_plan=Waypoint(), reference=Line([Q_HOME, Waypoint().q_pre]))
     st.tau = st.reference.duration
-    short = Waypoint().q_pre - 0.05  # the arm held short of the reference's end
+    short = Waypoint().q_pre - 0.01  # the arm held short of the reference's end (0.026 rad)
     independent = FakeCore(PlannerConfig(), Chooses(0, Waypoint()))
-    # independent: the next phase starts from wherever the arm is
+    # independent: the next phase starts from where the arm is, near the reference's end
     st_i = dataclasses.replace(st)
     StepTask(independent, st_i, Obs(1.0, short, [ON_BAG]), short)
     assert st_i.mode == Mode.DESCEND
     st_c = dataclasses.replace(st)
     StepTask(FakeCore(PlannerConfig(), CoPicking()), st_c, Obs(1.0, short, [ON_BAG]), short)
     assert st_c.mode == Mode.APPROACH
+    # held further short (0.13 rad), independent waits too (`PRE_GRASP_TOLERANCE_RAD`)
+    far = Waypoint().q_pre - 0.05
+    st_f = dataclasses.replace(st)
+    StepTask(independent, st_f, Obs(1.0, far, [ON_BAG]), far)
+    assert st_f.mode == Mode.APPROACH
 
 
 def test_phase_references_from_the_commanded_state():
@@ -671,3 +676,24 @@ def test_out_of_the_crate_straight_up_first_even_when_a_target_is_chosen_on_the_
     assert st.mode == Mode.APPROACH and st.exit_via is None  # at the leg's end: still approaching
     np.testing.assert_allclose(core.waypoints.paths[-1][0], q_over)  # its path from over the crate
     np.testing.assert_allclose(st.reference.value(st.reference.duration), np.full(N, 0.3))
+
+
+def test_the_straight_approach_waits_for_a_lagging_arm_at_the_pre_grasp():
+    """The approach's reference at its end but the commanded arm still 0.14 rad from the
+    pre-grasp (a plan behind its reference): no straight approach from there (it would cut the
+    corner to the stipe); once the command is on the reference, the descend starts."""
+    from hrc_planner.planning.task import PRE_GRASP_TOLERANCE_RAD
+
+    plan = Waypoint()
+    core = FakeCore(PlannerConfig(rate_hz=10.0), Chooses(0, plan))
+    st = PlannerState(mode=Mode.APPROACH, target=0, target_plan=plan, gripper=(0.0, 0.03, 0.0))
+    st.reference = Line([plan.q_pre - 0.3, plan.q_pre])
+    Finish(st)
+    lagging = plan.q_pre - 0.14 / np.sqrt(N)
+    assert 0.14 - 1e-9 <= np.linalg.norm(lagging - plan.q_pre) and PRE_GRASP_TOLERANCE_RAD < 0.14
+    for t in (1.0, 1.1):
+        StepTask(core, st, Obs(t, lagging, [ON_BAG]), lagging)
+        assert st.mode == Mode.APPROACH
+    q = plan.q_pre + 0.01 / np.sqrt(N)
+    StepTask(core, st, Obs(1.2, q, [ON_BAG]), q)
+    assert st.mode == Mode.DESCEND

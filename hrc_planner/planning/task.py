@@ -3,7 +3,9 @@
 APPROACH goes to the pre-grasp, DESCEND straight in along the grasp's approach axis, GRIP
 closes with the force setpoint, DETACH pulls out along the stipe, CARRY goes to the crate,
 RELEASE opens; the phase after it leaves the crate straight up the way LOWER came down (a
-leg of its own, finished even where the phase changes during it). RETREAT backs out to the
+leg of its own, finished even where the phase changes during it). The carry goes on down to
+the release pose without a stop over the crate where the one spline through both is free
+(`LoweredCarry`); else LOWER goes down from the carry's end. RETREAT backs out to the
 pre-grasp and to the hub over the crate when a target is given up (the operator claims it,
 the gripper missed, the plan stalls); IDLE without a target waits at the hub, on the robot's
 side of the workcell, away from the operator's reach. The collaboration strategy
@@ -24,10 +26,16 @@ from hrc_planner.planning.types import Mode, MushroomStatus, Observation, Planne
 OPEN = (0.0, 0.08, 0.0)  # gripper command: open wide, no force
 LOWER_TIMEOUT_S = 3.0  # a lowering held short this long lets go where it is [s]
 CLOSED_FINGER = 0.006  # each finger's position closed on a stipe, for the carry path's checks [m]
+LOWER_GAIN_S = 0.05  # a carry goes on into the crate without its stop where that is this much quicker [s]
 PARK_TOLERANCE_S = 0.5  # IDLE waits where it is when the hub is this close (travel time) [s]
 # Tick times are sums of the tick period: a timed phase ends on the tick its time is up, not one
 # later for rounding (0.7 - 0.4 is 0.29999999999999993 in floating point).
 TIME_TOLERANCE_S = 1e-6
+# The straight approach starts only with the commanded arm this near its reference [rad]
+# (0.003-0.015 at the approach's end on `default` seed 0): a plan 0.14 rad behind its reference
+# there (seed 13) that went on into the joined straight line cut the corner from where it was,
+# the hand across a neighbour's cap (167 N) to the stipe.
+PRE_GRASP_TOLERANCE_RAD = 0.05
 # Phases that move through free space: their reference is a planned path.
 _MOVING = (Mode.APPROACH, Mode.CARRY, Mode.RETREAT)
 # Phases with the jaws at a stipe still on its bag.
@@ -72,10 +80,47 @@ def SetMode(st: PlannerState, mode: Mode, t: float) -> None:
     st.last_progress = t
 
 
-def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedTrajectory]:
+def LoweredCarry(core, st: PlannerState, obs: Observation, waypoints: np.ndarray,
+                 reference: TimedTrajectory) -> Optional[TimedTrajectory]:
+    """The carry (`reference`, its path `waypoints` [M, n] to the drop pose) on down to the
+    release pose (`ReleasePose` from the path's end) without the stop over the crate, where
+    that is quicker than the carry and LOWER's straight line down after it: the natural spline
+    through the path and the release pose, with the drop pose left out (the corner cut) or
+    kept, when it is free of the static scene with the carried mushroom on the hand (no
+    margin; the way down as `ReleasePose` checks it). Both are timed with the carry's hand
+    acceleration limit: a turn from across to down at the corner must slow down anyway, and a
+    spline that swings wide can take longer than the stop. Sets `st.exit_via` and
+    `st.lower_to` for the quicker one (CARRY ends at the release pose); None: the carry ends
+    over the crate and LOWER goes down from there."""
+    release = core.ReleasePose(st, obs, waypoints[-1])
+    if release is None:
+        return None
+    wp, static, limit = core.waypoints, core.model.static, core.CarryAcceleration(st.target)
+    best = reference.duration + wp.HeldReference(np.stack([waypoints[-1], release[1]]), limit).duration
+    held = wp.CarriedShape(st.held_spheres, 0.0) if st.held_spheres else None
+    chosen = None
+    for joined in (np.vstack([waypoints[:-1], release[1]]), np.vstack([waypoints, release[1]])):
+        with static.Ignoring(wp.Bodies([*st.removed, st.target])), static.Holding(held):
+            free = static.SplineFree(joined, CLOSED_FINGER)
+        if free and (timed := wp.HeldReference(joined, limit)).duration < best - LOWER_GAIN_S:
+            best, chosen = timed.duration, timed
+    if chosen is not None:
+        st.exit_via, st.lower_to = release
+    return chosen
+
+
+def _GoingDown(core, q: np.ndarray, q_over: np.ndarray) -> bool:
+    """Whether the grasp frame at q is over the crate and a centimetre below q_over's height."""
+    lo, hi = core.crate_box
+    p = core.model.X_WG(q).translation()
+    return bool(np.all(p[:2] >= lo[:2]) and np.all(p[:2] <= hi[:2]) and p[2] < core.waypoints.Height(q_over) - 0.01)
+
+
+def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray, obs: Optional[Observation] = None) -> Optional[TimedTrajectory]:
     """The reference of the current phase, from the commanded configuration: a collision-free
     path (planning/paths.py) in free space, the IK's straight lines at the grasp. None when the
-    phase holds still (GRIP, RELEASE, IDLE by the hub) or when no free path was found."""
+    phase holds still (GRIP, RELEASE, IDLE by the hub) or when no free path was found. With
+    `obs` (the tick's observation) a carry goes on down into the crate (`LoweredCarry`)."""
     tp, wp = st.target_plan, core.waypoints
     # Between picks the arm waits at its hub over the crate, out of the operator's way.
     park = wp.q_hub
@@ -111,7 +156,12 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray) -> Optional[TimedT
         # To the drop pose with the wrist turned the way it is (the jaws and the crate are symmetric).
         waypoints = path(wp.DropFrom(q_cmd), fingers=CLOSED_FINGER, held=st.target, via=() if tp is None else tp.stages_out,
                          held_spheres=st.held_spheres)  # fmt: skip
-        return None if waypoints is None else wp.HeldReference(waypoints, core.CarryAcceleration(st.target))
+        if waypoints is None:
+            return None
+        st.lower_to = None
+        reference = wp.HeldReference(waypoints, core.CarryAcceleration(st.target))
+        lowered = None if obs is None else LoweredCarry(core, st, obs, waypoints, reference)
+        return reference if lowered is None else lowered
     if st.mode == Mode.LOWER and st.lower_to is not None:
         # At free-space speed, straight down (a re-timing on the way down too): the way down was
         # checked against the crate, and the mushroom is still in the hand (TOPP-RA brings it to
@@ -253,7 +303,8 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         give_up(failed=False, keep_plan=keep_plan)  # the operator has it, or the hand left
     elif st.mode in (Mode.APPROACH, Mode.DESCEND, Mode.DETACH) and stalled:
         give_up(failed=True)  # blocked
-    elif st.mode == Mode.APPROACH and (at_end or (ending and not done)) and error < 0.01:
+    elif (st.mode == Mode.APPROACH and tp is not None and (at_end or (ending and not done)) and error < 0.01
+          and np.linalg.norm(q_cmd - st.reference.value(st.tau)) < PRE_GRASP_TOLERANCE_RAD):  # fmt: skip
         hand_over()
         SetMode(st, Mode.DESCEND, t)
     elif st.mode == Mode.DESCEND and (at_end or (ending and not done)) and error < 0.004:
@@ -282,6 +333,11 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         SetMode(st, Mode.CARRY, t)
     elif st.mode == Mode.DETACH and done:  # pulled out to the end without the stipe breaking away
         give_up(failed=True)  # let go
+    elif st.mode == Mode.CARRY and st.lower_to is not None:
+        if done or _GoingDown(core, q_cmd, st.exit_via):
+            # On the way down into the crate (`LoweredCarry`): LOWER from here, along the same
+            # reference (no stop), kept to its line, and released at its end as ever.
+            st.mode, st.mode_start = Mode.LOWER, t
     elif st.mode == Mode.CARRY and ending and error < 0.02:
         release = core.ReleasePose(st, obs, q_cmd if done else st.reference.value(st.reference.duration))
         if release is not None:
@@ -324,7 +380,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         if join is not None:
             # From the end of the last reference, after its rest (`JoinedReference`).
             first, tau = join
-            reference = PhaseReference(core, st, first.value(first.duration))
+            reference = PhaseReference(core, st, first.value(first.duration), obs)
             if reference is not None:
                 st.reference = JoinedReference(first, tau, reference)
                 if st.leg is not None and st.leg is reference:
@@ -336,7 +392,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
                 st.reference, st.tau = first, tau
                 st.leg = None if st.mode in _HOLDS_STILL else first
         else:
-            st.reference = PhaseReference(core, st, q_cmd)
+            st.reference = PhaseReference(core, st, q_cmd, obs)
         if st.reference is not None:
             st.last_progress = t
         elif st.mode == Mode.APPROACH:

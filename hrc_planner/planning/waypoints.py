@@ -234,7 +234,7 @@ class Waypoints:
         """The planning-model bodies of the given mushroom ids."""
         return _Union(self.mushroom_bodies, mushrooms)
 
-    def _Held(self, held_spheres, margin: float) -> HeldShape:
+    def CarriedShape(self, held_spheres, margin: float) -> HeldShape:
         """The carried mushroom (`held_spheres`: (centre in the grasp frame [3], radius [m])
         pairs) as spheres on the hand body, to keep `margin` from the scene."""
         G = self.model.G
@@ -265,7 +265,7 @@ class Waypoints:
         tries = [None]
         if held_spheres:
             padding = self.model.path_config.padding
-            tries = [self._Held(held_spheres, padding), self._Held(held_spheres, 0.0), None]
+            tries = [self.CarriedShape(held_spheres, padding), self.CarriedShape(held_spheres, 0.0), None]
         ms = 0.0
         for shape in tries:
             result = self.paths.Plan(q_a, q_b, fingers=fingers, ignore=ignore, between_fingers=between_fingers,
