@@ -68,6 +68,9 @@ runs:
   - name: abl_full_dct
     config: *astgcn
     set: {<<: *short, model_config: {channels: 32, layers: 4, dropout: 0.1, reduce_dim: 8, temporal_kernel: 3, output_dct: 10}, out_dir: runs/motion/ablation/full_dct}
+  - name: abl_full_skip        # + a linear map over time of the input displacements (ASTGCNConfig.linear_skip)
+    config: *astgcn
+    set: {<<: *short, model_config: {channels: 32, layers: 4, dropout: 0.1, reduce_dim: 8, temporal_kernel: 3, linear_skip: true}, out_dir: runs/motion/ablation/full_skip}
   - name: abl_full_constant_lr
     config: *astgcn
     set: {<<: *short, optim: {lr: 0.002, batch_size: 32, steps: 5505, warmup_steps: 0, final_lr_ratio: 1.0, weight_decay: 1.0e-5}, out_dir: runs/motion/ablation/full_constant_lr}

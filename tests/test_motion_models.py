@@ -51,6 +51,22 @@ def test_ablations_remove_their_parts():
         ASTGCNConfig(use_asfgc=False, use_dtgc=False)
 
 
+def test_linear_skip_starts_at_the_last_pose_and_can_extrapolate_at_constant_velocity():
+    torch.manual_seed(0)
+    m = ASTGCN(ASTGCNConfig(n_joints=5, channels=8, layers=1, linear_skip=True)).eval()
+    t = torch.arange(10.0)[None, :, None, None]
+    v = torch.randn(2, 1, 5, 3)
+    x = torch.randn(2, 1, 5, 3) + t * v  # each joint moving at its own constant velocity
+    with torch.no_grad():
+        torch.testing.assert_close(m(x), x[:, -1:].expand(2, 25, 5, 3), atol=1e-4, rtol=0)  # zero at the start
+        w = torch.zeros(25, 10)
+        w[:, 8] = -torch.arange(1.0, 26.0)  # x_{T-2} - x_last = -v: out_k = x_last + k v
+        m.skip.weight.copy_(w)
+        expected = x[:, -1:] + torch.arange(1.0, 26.0)[None, :, None, None] * v
+        torch.testing.assert_close(m(x), expected, atol=1e-3, rtol=1e-4)
+    assert _n(m) - _n(ASTGCN(ASTGCNConfig(n_joints=5, channels=8, layers=1))) == 250
+
+
 def test_static_prior_is_the_skeleton():
     adj = adjacency(PICKING_21_PARENTS)
     m = ASTGCN(ASTGCNConfig(n_joints=21, channels=8, layers=1, adjacency=adj.tolist()))

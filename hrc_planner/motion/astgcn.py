@@ -54,6 +54,10 @@ class ASTGCNConfig:
         output_dct: 0 maps the input frames' features to the output frames with one linear map
             over time; k > 0 maps them to the first k DCT coefficients of the output residual
             trajectory instead (a smooth, low-rank output, as the DCT-domain predictors do).
+        linear_skip: also add a learned linear map over time of the input displacements
+            x - x_last to the output (one [input_n -> output_n] matrix shared by every joint and
+            coordinate, zero at the start): a linear extrapolator beside the graph units, which
+            then learn what it leaves (the strong linear predictors' part, siMLPe's core).
     """
 
     input_n: int = 10
@@ -73,6 +77,7 @@ class ASTGCNConfig:
     relative_scale: float = 1.0
     adjacency: list | None = None
     output_dct: int = 0
+    linear_skip: bool = False
 
     def __post_init__(self):
         for k in ("input_n", "output_n", "n_joints", "channels", "layers", "reduce_dim"):
@@ -253,6 +258,9 @@ class ASTGCN(nn.Module):
         self.reduce = nn.Linear(cfg.channels, 3)
         nn.init.xavier_uniform_(self.reduce.weight, gain=1e-8)
         nn.init.zeros_(self.reduce.bias)
+        self.skip = nn.Linear(cfg.input_n, cfg.output_n, bias=False) if cfg.linear_skip else None
+        if self.skip is not None:
+            nn.init.zeros_(self.skip.weight)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         last = x[:, -1:]
@@ -262,4 +270,7 @@ class ASTGCN(nn.Module):
         if self.idct is not None:
             h = h @ self.idct
         h = h.transpose(1, 3)  # [B, T_out, J, C]
-        return last + self.reduce(h)
+        out = last + self.reduce(h)
+        if self.skip is not None:
+            out = out + self.skip((x - last).transpose(1, 3)).transpose(1, 3)  # [B, T_out, J, 3]
+        return out
