@@ -697,3 +697,18 @@ def test_the_straight_approach_waits_for_a_lagging_arm_at_the_pre_grasp():
     q = plan.q_pre + 0.01 / np.sqrt(N)
     StepTask(core, st, Obs(1.2, q, [ON_BAG]), q)
     assert st.mode == Mode.DESCEND
+
+
+def test_a_carry_planned_again_drops_the_lowering_an_earlier_plan_chose():
+    """A carry whose reference is planned again (rerouted, re-timed) with no way down joined
+    on: the release pose and the way out an earlier plan of it chose are dropped, so neither
+    the mid-carry switch to LOWER nor the exit after the release goes by them."""
+    plan = Waypoint()
+    core = FakeCore(PlannerConfig(rate_hz=10.0), Chooses(0, plan))
+    st = PlannerState(mode=Mode.CARRY, target=0, target_plan=plan, gripper=(1.0, 0.03, 9.0))
+    st.exit_via, st.lower_to = Q_DROP + 0.05, Q_DROP - 0.1  # from an earlier plan of this carry
+    q = plan.lift[-1]
+    StepTask(core, st, Obs(3.0, q, [HELD]), q)
+    assert st.mode == Mode.CARRY and st.reference is not None
+    assert st.exit_via is None and st.lower_to is None
+    np.testing.assert_allclose(st.reference.value(st.reference.duration), Q_DROP)

@@ -153,12 +153,13 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray, obs: Optional[Obse
             return st.leg
         return wp.PullOutReference(np.vstack([q_cmd, tp.lift[1:]]))
     if st.mode == Mode.CARRY:
+        # Nothing lowered yet (a carry planned again drops what an earlier plan of it chose).
+        st.exit_via, st.lower_to = None, None
         # To the drop pose with the wrist turned the way it is (the jaws and the crate are symmetric).
         waypoints = path(wp.DropFrom(q_cmd), fingers=CLOSED_FINGER, held=st.target, via=() if tp is None else tp.stages_out,
                          held_spheres=st.held_spheres)  # fmt: skip
         if waypoints is None:
             return None
-        st.lower_to = None
         reference = wp.HeldReference(waypoints, core.CarryAcceleration(st.target))
         lowered = None if obs is None else LoweredCarry(core, st, obs, waypoints, reference)
         return reference if lowered is None else lowered
@@ -333,7 +334,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         SetMode(st, Mode.CARRY, t)
     elif st.mode == Mode.DETACH and done:  # pulled out to the end without the stipe breaking away
         give_up(failed=True)  # let go
-    elif st.mode == Mode.CARRY and st.lower_to is not None:
+    elif st.mode == Mode.CARRY and st.lower_to is not None and st.reference is not None:
         if done or _GoingDown(core, q_cmd, st.exit_via):
             # On the way down into the crate (`LoweredCarry`): LOWER from here, along the same
             # reference (no stop), kept to its line, and released at its end as ever.
