@@ -57,7 +57,6 @@ class PathConfig:
         seed: OMPL's random seed (fixed: the same query gives the same path).
         searches: RRTConnect searches per query whose straight edge is blocked; the fastest of
             their paths and the via detour (by the joint travel at the speed limits) is kept.
-        simplify_rounds: at most this many rounds of OMPL's path simplifier on a search's path.
     """
 
     padding: float = 0.005
@@ -68,7 +67,6 @@ class PathConfig:
     densify: float = 0.08
     seed: int = 1
     searches: int = 2
-    simplify_rounds: int = 4
 
 
 @dataclass(frozen=True)
@@ -421,19 +419,15 @@ class PathPlanner:
             if not solved or "Exact" not in str(solved):
                 return None
             path = ss.getSolutionPath()
-            # Shortened by step counts, not by time, so the result does not depend on the machine:
-            # rounds of shortcuts between the path's points (rope), of single joints' stretches
-            # (partial: what a joint-space path wanders in one joint it sheds there), of
-            # vertices left out, until a round shortens it by less than 1 %.
+            # Shortened by step counts, not by time, so the result does not depend on the machine.
+            # (Rounds of rope and single-joint shortcuts until a round gains under 1 % gave paths
+            # as short as the straight edge's bound, but close along the scene: the QP's command,
+            # a tick behind its reference, touched the shelf in 2 of 170 planner-bench scenes,
+            # and the queries took 1.6 times as long.)
             simplifier = og.PathSimplifier(si)
-            for _ in range(self.config.simplify_rounds):
-                before = path.length()
-                simplifier.ropeShortcutPath(path)
-                simplifier.partialShortcutPath(path)
-                simplifier.reduceVertices(path)
-                simplifier.collapseCloseVertices(path)
-                if path.length() > 0.99 * before:
-                    break
+            simplifier.ropeShortcutPath(path)
+            simplifier.reduceVertices(path)
+            simplifier.collapseCloseVertices(path)
         poly = np.stack([vec(path.getState(i)) for i in range(path.getStateCount())])
         poly[0], poly[-1] = q_start, q_goal
         return poly if st.PolylineFree(poly, fingers) else None
