@@ -4,8 +4,8 @@ APPROACH goes to the pre-grasp, DESCEND straight in along the grasp's approach a
 closes with the force setpoint, DETACH pulls out along the stipe, CARRY goes to the crate,
 RELEASE opens; the phase after it leaves the crate straight up the way LOWER came down (a
 leg of its own, finished even where the phase changes during it). The carry goes on down to
-the release pose without a stop over the crate where the one spline through both is free
-(`LoweredCarry`); else LOWER goes down from the carry's end. RETREAT backs out to the
+the release pose without a stop over the crate where the one spline through both is free and
+quicker (`LoweredCarry`); else LOWER goes down from the carry's end. RETREAT backs out to the
 pre-grasp and to the hub over the crate when a target is given up (the operator claims it,
 the gripper missed, the plan stalls); IDLE without a target waits at the hub, on the robot's
 side of the workcell, away from the operator's reach. The collaboration strategy
