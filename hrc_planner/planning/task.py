@@ -99,11 +99,10 @@ def LoweredCarry(core, st: PlannerState, obs: Observation, waypoints: np.ndarray
     best = reference.duration + wp.HeldReference(np.stack([waypoints[-1], release[1]]), limit).duration
     held = wp.CarriedShape(st.held_spheres, 0.0) if st.held_spheres else None
     chosen = None
-    for joined in (np.vstack([waypoints[:-1], release[1]]), np.vstack([waypoints, release[1]])):
-        with static.Ignoring(wp.Bodies([*st.removed, st.target])), static.Holding(held):
-            free = static.SplineFree(joined, CLOSED_FINGER)
-        if free and (timed := wp.HeldReference(joined, limit)).duration < best - LOWER_GAIN_S:
-            best, chosen = timed.duration, timed
+    with static.Ignoring(wp.Bodies([*st.removed, st.target])), static.Holding(held):
+        for joined in (np.vstack([waypoints[:-1], release[1]]), np.vstack([waypoints, release[1]])):
+            if static.SplineFree(joined, CLOSED_FINGER) and (timed := wp.HeldReference(joined, limit)).duration < best - LOWER_GAIN_S:
+                best, chosen = timed.duration, timed
     if chosen is not None:
         st.exit_via, st.lower_to = release
     return chosen
