@@ -32,7 +32,10 @@ from hrc_planner.sim.scenario import Scenario
 from hrc_planner.sim.station import HrcStation, MakeHrcStation, OperatorGripPoint
 from hrc_planner.sim.conflicts import MASKING_MODES, ConflictCounter, OperatorHeadingFor, RetreatCounter
 from hrc_planner.sim.delays import ResponseTimeline
+from hrc_planner.sim.sleeping import SettledMushrooms
 
+# The robot's crate stays awake (sim/sleeping.py) while a finger is this near its box [m].
+SETTLE_HAND_MARGIN_M = 0.05
 ON_BAG, TAKEN_BY_OPERATOR, HELD_BY_ROBOT, IN_CRATE, LOST, GRIPPED_BY_OPERATOR, IN_OPERATOR_CRATE = (
     MushroomStatus.ON_BAG, MushroomStatus.TAKEN_BY_OPERATOR, MushroomStatus.HELD_BY_ROBOT,
     MushroomStatus.IN_CRATE, MushroomStatus.LOST, MushroomStatus.GRIPPED_BY_OPERATOR,
@@ -195,6 +198,9 @@ class WorldManager:
         self.margin_violations = 0
         self.co_picks = 0
         self.jaws_hold: Optional[int] = None  # the mushroom both fingers press, at the last step
+        # Mushrooms at rest in the crates sleep (locked free joints) until something comes in.
+        self.settled = SettledMushrooms(self.n, station.scenario.sleep) if wc.free_joints else None
+        self.finger_body_objects = [plant.get_body(b) for b in self.finger_bodies]
 
     # ------------------------------------------------------------------
     def _Release(self, i: int) -> None:
@@ -360,6 +366,35 @@ class WorldManager:
         st.damage_monitor.SetGripTargets(self.damage_context, reserved | (self.status == HELD_BY_ROBOT))
         if plan.mode == "HOLD":
             self.holds += 1
+        if self.settled is not None:
+            self._Settle()
+
+    def _Settle(self) -> None:
+        """Locks the mushrooms that came to rest in a crate, and wakes a crate's sleepers when
+        another mushroom comes in or when the robot holds one or has its hand in or over its
+        crate (sim/sleeping.py)."""
+        plant, ctx = self.st.plant, self.plant_context
+        crate_of = np.full(self.n, -1, dtype=int)
+        crate_of[self.status == IN_CRATE] = 0
+        crate_of[self.status == IN_OPERATOR_CRATE] = 1
+        awake = set()
+        margin = SETTLE_HAND_MARGIN_M
+        fingers = [plant.EvalBodyPoseInWorld(ctx, b).translation() for b in self.finger_body_objects]
+        if np.any(self.status == HELD_BY_ROBOT) or any(
+            np.all(p >= self.crate_lo - margin) and np.all(p <= self.crate_hi + margin) for p in fingers
+        ):  # fmt: skip
+            awake.add(0)
+
+        def motion(i: int) -> tuple[float, float]:
+            V = plant.EvalBodySpatialVelocityInWorld(ctx, self.bodies[i])
+            return float(np.linalg.norm(V.translational())), float(np.linalg.norm(V.rotational()))
+
+        lock, wake = self.settled.Step(self.step, crate_of, awake, motion)
+        joints = self.st.workcell.free_joints
+        for i in lock:
+            joints[i].Lock(ctx)
+        for i in wake:
+            joints[i].Unlock(ctx)
 
     def _Reachable(self, target: int) -> bool:
         """Whether the robot could respond to a reach for `target` now: in independent picking

@@ -29,6 +29,7 @@ from hrc_planner.control.detachment import BreakawayConfig
 from hrc_planner.control.grip_policy import GripPolicyConfig
 from hrc_planner.control.operator_contact import OperatorContactConfig
 from hrc_planner.mushroom import MushroomsConfig
+from hrc_planner.sim.sleeping import SleepConfig
 from hrc_planner.sim.workcell import CrateConfig, ShelfConfig  # noqa: F401  (scenario blocks)
 from hrc_planner.planning.settings import PLANNER_MODES, PlannerConfig  # noqa: F401
 
@@ -310,6 +311,8 @@ class Scenario:
     grip_policy: GripPolicyConfig = dc.field(default_factory=GripPolicyConfig)
     operator_contact: OperatorContactConfig = dc.field(default_factory=OperatorContactConfig)
     visualization: VisualizationConfig = dc.field(default_factory=VisualizationConfig)
+    # Mushrooms at rest in the crates out of the contact solve until something comes in (sim/sleeping.py).
+    sleep: SleepConfig = dc.field(default_factory=SleepConfig)
 
     def validate(self) -> None:
         _check(self.simulation_duration >= 0, "simulation_duration", "must be >= 0")
@@ -318,7 +321,7 @@ class Scenario:
             self.plant_config.time_step > 0, "plant_config.time_step", "must be > 0 (discrete plant)"
         )
         for name in ("robot", "shelf", "mushrooms", "crate", "operator", "predictor", "grasp", "planner",
-                     "controller", "damage", "breakaway", "grip_policy", "operator_contact"):  # fmt: skip
+                     "controller", "damage", "breakaway", "grip_policy", "operator_contact", "sleep"):  # fmt: skip
             try:
                 getattr(self, name).validate(name)
             except ValueError as e:
