@@ -343,7 +343,7 @@ def _Released(core, held, lying, target_plan=None):
     release = core.ReleasePose(PlannerState(mode=Mode.CARRY, target=0, target_plan=target_plan), obs, q_above)
     assert release is not None
     drop = model.X_WG(q_above).translation()[2] - model.X_WG(release[1]).translation()[2]
-    return held[2] - held[3] - drop, release
+    return held[2] - held[3] - drop, release[:2]
 
 
 def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile(crate_model, crate_core):
@@ -378,6 +378,55 @@ def test_the_release_lowers_the_mushroom_to_within_2_cm_of_the_floor_or_the_pile
             for other in lying:
                 nearest = np.clip(other[:2], outline.min(axis=0), outline.max(axis=0))
                 assert np.linalg.norm(nearest - other[:2]) >= LYING_RADII * other[3]
+
+
+def test_the_way_down_keeps_the_carried_mushroom_clear_of_the_pile(crate_model, crate_core):
+    """A way down that sweeps the carried mushroom sideways low over a mushroom lying in the
+    crate (its stipe standing up) is refused, the same way over a flat one passes, and so does
+    the way across at the carry's height and straight down; `ReleasePose` then goes over its
+    spot first, and its way down keeps clear."""
+    from pydrake.math import RotationMatrix
+
+    from hrc_planner.planning.release import CratePile, Pile, PileRoute
+    from hrc_planner.robot import PANDA_TCP_FRAME
+
+    model, crate = crate_model
+    core, lo, hi = crate_core
+    rim = crate.xyz[2]
+    R = RotationMatrix.MakeXRotation(np.pi)
+    x0, y0 = crate.xyz[0], crate.xyz[1]
+
+    def ik(x, z):
+        q, ok = model.SolveIK(RigidTransform(R, [x, y0, z]), core.q_drop, position_tolerance=0.002)
+        assert ok
+        return q
+
+    q_start, q_over, q_low = ik(x0 - 0.07, rim + 0.07), ik(x0 + 0.07, rim + 0.07), ik(x0 + 0.07, lo[2] + 0.07)
+    cap_G = np.array([0.0, 0.0, 0.03])  # the cap 3 cm below the pads (the grasp frame's z points down)
+    tip_G = model.plant.GetFrameByName(PANDA_TCP_FRAME, model.robot).CalcPose(model.plant_context, model.G).translation()
+
+    def pile(top):
+        return CratePile(np.array([[x0, y0, top, 0.025]]), cap_G, 0.025, tip_G, 0.012)
+
+    straight = np.stack([q_start, q_low])
+    mid = model.X_WG(0.5 * (q_start + q_low)).translation()
+    assert abs(mid[0] - x0) < 0.03 and mid[2] < rim + 0.02  # the straight line passes low over the middle
+    assert not PileRoute(model, pile(rim - 0.01), straight)
+    assert PileRoute(model, pile(lo[2] + 0.005), straight)
+    assert PileRoute(model, pile(rim - 0.01), np.stack([q_start, q_over, q_low]))
+    # ReleasePose with a tall mushroom lying under the carried one's way: whatever it chooses,
+    # its way down (via its spot, where it needs to) keeps clear of it.
+    held = np.array([*model.X_WG(q_start).translation() + [0.0, 0.0, -0.03], 0.025])
+    caps = np.array([held, [x0 + 0.02, y0, rim - 0.04, 0.025]])
+    status = np.array([MushroomStatus.HELD_BY_ROBOT, MushroomStatus.IN_CRATE])
+    obs = Observation(time=0.0, q=q_start, fingers=np.array([0.006, 0.006]), caps=caps, status=status,
+                      tops=np.array([np.nan, rim - 0.005]))  # fmt: skip
+    st = PlannerState(mode=Mode.CARRY, target=0)
+    release = core.ReleasePose(st, obs, q_start)
+    assert release is not None
+    q_over, q_low, via = release
+    assert len(Pile(core, st, obs).lying) == 1
+    assert PileRoute(model, Pile(core, st, obs), np.stack([q_start, *via, q_low]))
 
 
 def test_paths_keep_out_of_a_keep_out_box_unless_they_start_inside_it(crate_core):

@@ -298,7 +298,7 @@ def test_a_phase_ending_before_the_next_tick_hands_over_on_this_one():
     class OverTheCrate(FakeCore):
         def ReleasePose(self, st, obs, q_cmd):
             ends.append(np.array(q_cmd))
-            return q_over, q_low
+            return q_over, q_low, ()
 
     core = OverTheCrate(PlannerConfig(rate_hz=10.0), Chooses(0, plan))
     st = PlannerState(mode=Mode.CARRY, target=0, target_plan=plan, gripper=(1.0, 0.03, 9.0))
@@ -310,6 +310,31 @@ def test_a_phase_ending_before_the_next_tick_hands_over_on_this_one():
     np.testing.assert_allclose(ends[-1], Q_DROP)
     np.testing.assert_allclose(st.reference.value(0.0), q)
     np.testing.assert_allclose(st.reference.value(st.reference.duration), q_low)
+
+
+def test_a_lowering_that_must_pass_over_its_spot_first_goes_there_then_down():
+    """`ReleasePose` gives a way down via the pose over its spot (the straight line would pass
+    the carried mushroom over the pile): LOWER goes there first, then down; re-timed on its way
+    down from there, it goes straight on down."""
+    plan = Waypoint()
+    q_over, q_low = Q_DROP + np.r_[0.0, 0.05, np.zeros(N - 2)], Q_DROP - np.r_[0.1, np.zeros(N - 1)]
+
+    class OverThePile(FakeCore):
+        def ReleasePose(self, st, obs, q_cmd):
+            return q_over, q_low, (q_over,)
+
+    core = OverThePile(PlannerConfig(rate_hz=10.0), Chooses(0, plan))
+    st = PlannerState(mode=Mode.CARRY, target=0, target_plan=plan, gripper=(1.0, 0.03, 9.0))
+    st.reference = Line([Q_DROP + 0.2, Q_DROP])
+    st.tau = st.reference.duration - 0.05
+    q = st.reference.value(st.tau)
+    StepTask(core, st, Obs(4.0, q, [HELD]), q)
+    assert st.mode == Mode.LOWER
+    waypoints, _ = core.waypoints.references[-1]
+    np.testing.assert_allclose(waypoints, np.stack([Q_DROP, q_over, q_low]))  # joined at the carry's end
+    low = 0.5 * (q_over + q_low)  # halfway down from the spot: straight on down
+    np.testing.assert_allclose(PhaseReference(core, st, low).value(0.0), low)
+    np.testing.assert_allclose(core.waypoints.references[-1][0], np.stack([low, q_low]))
 
 
 def test_closing_on_nothing_gives_the_target_up_and_marks_it_failed():
@@ -643,7 +668,7 @@ def test_out_of_the_crate_straight_up_first_even_when_a_target_is_chosen_on_the_
 
     class OverTheCrate(FakeCore):
         def ReleasePose(self, st, obs, q_cmd):
-            return q_over, q_low
+            return q_over, q_low, ()
 
     strategy = Chooses(0, Waypoint())
     core = OverTheCrate(PlannerConfig(release_time_s=0.5), strategy)

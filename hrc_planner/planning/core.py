@@ -27,7 +27,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.trajectories import PiecewisePolynomial
 
 from hrc_planner.planning.certify import AT_GRASP_MODES, HELD_MODES, BrakeAlong, BrakingTime, Certify, MeasuredFingers
-from hrc_planner.planning.crate import ReleaseSpots
+from hrc_planner.planning import release
 from hrc_planner.planning.mpc import MpcConfig, MpcProblem, OperatorPrediction, SolveMpc
 from hrc_planner.planning.operator_view import UNKNOWN, OperatorView
 from hrc_planner.planning.planning_model import PlanningModel
@@ -35,10 +35,9 @@ from hrc_planner.planning.rendezvous import MeetingRate
 from hrc_planner.planning.safety import SeparationMonitor
 from hrc_planner.planning.settings import PlannerConfig
 from hrc_planner.planning.strategies import MakeStrategy, OperatorIntent, Rescan, Retry
-from hrc_planner.planning.task import CLOSED_FINGER, PhaseReference, ReleaseOpening, Reroute, StepEvading, StepTask
-from hrc_planner.planning.types import ON_ITS_BAG, Mode, MushroomStatus, Observation, Plan, PlannerState
+from hrc_planner.planning.task import PhaseReference, Reroute, StepEvading, StepTask
+from hrc_planner.planning.types import ON_ITS_BAG, Mode, Observation, Plan, PlannerState
 from hrc_planner.planning.waypoints import HeldSpheres, Waypoints
-from hrc_planner.robot import PANDA_TCP_FRAME
 from hrc_planner.skeleton.body import CapsuleBodyModel
 
 # Modes in which the target's own geometry is out of the static scene (between the pads, or in the hand).
@@ -60,13 +59,8 @@ STATIC_RELINEARIZATIONS = 1
 # this many angles, and this many seeded random configurations.
 DROP_IK_TURNS = 8
 DROP_IK_SEEDS = 4
-# Places in the crate tried for a release, best first (planning/crate.py).
-RELEASE_SPOTS = 5
 # The planned paths' keep-out over the robot crate's inside reaches this far above its rim [m].
 CRATE_KEEP_OUT_M = 0.01
-# The outer face of each finger beyond its position, along the jaws [m] (the jaws opened wide,
-# 8 cm, reach 5.2 cm from the grasp frame to each side).
-FINGER_OUTER_M = 0.012
 
 
 def DropConfiguration(model: PlanningModel, X_WDrop: RigidTransform, q_home: np.ndarray, *, margin: float,
@@ -236,76 +230,14 @@ class PlannerCore:
                            np.asarray(obs.q, dtype=float), X_WGrasp)  # fmt: skip
 
     def ReleasePose(self, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Optional[tuple]:
-        """(q_over, q_low) [n] each: over the crate at `q_cmd`'s height (the carry's end), and
-        straight below it the arm configuration at which the carried mushroom's lowest point
-        (its cap centre less its radius, from `obs.caps`) is `release_clearance` above the
-        crate's floor or the mushrooms already in the crate under it (their tops from
-        `obs.tops`; cap centre plus radius where not measured). The carried mushroom's
-        footprint goes over the lowest part of the crate (planning/crate.py: the floor where a
-        spot is free, where it leaves the most room for the next one); of the `RELEASE_SPOTS`
-        best spots and the crate's middle, and the depths the hand fits to there, the one that
-        leaves the shortest fall and that the arm reaches straight down and, the jaws open to
-        `task.ReleaseOpening`, up.
-        None when it is there already, no crate is known, or no way down is free."""
-        if self.crate_box is None or st.target is None or st.target >= len(obs.caps):
-            return None
-        lo, hi = self.crate_box
-        cap = obs.caps[st.target]
-        lying = []
-        for m in np.flatnonzero(np.asarray(obs.status) == MushroomStatus.IN_CRATE):
-            if m < len(obs.caps) and np.all(obs.caps[m, :2] >= lo[:2]) and np.all(obs.caps[m, :2] <= hi[:2]):
-                top = obs.tops[m] if m < len(obs.tops) else obs.caps[m, 2] + obs.caps[m, 3]
-                lying.append([obs.caps[m, 0], obs.caps[m, 1], float(top), obs.caps[m, 3]])
-        # The cap as measured (the arm at obs.q), where the hand takes it at q_cmd (the carry's
-        # end, which the arm may not have reached yet).
-        cap = np.array(cap, dtype=float)
-        X_now = self.model.X_WG(np.asarray(obs.q, dtype=float))
-        X = self.model.X_WG(q_cmd)
-        cap[:3] = X.multiply(X_now.inverse().multiply(cap[:3]))
-        # The fingertips stay clear of the floor and the pile too (they may reach lower than the cap).
-        tip = self.model.plant.GetFrameByName(PANDA_TCP_FRAME, self.model.robot).CalcPoseInWorld(self.model.plant_context)
-        # The carried mushroom is not in the planning scene: its footprint (the cap's disc and
-        # the stipe out to as far beyond the pads as the cap is) goes inside the crate's walls.
-        # As deep as the hand fits: the full drop, else less (the padded check, as the QP's
-        # static rows keep that margin from the crate's walls).
-        g = X.translation()
-        base = g + (g - cap[:3])
-        corners = [cap[:2] + [dx, dy] for dx in (-cap[3], cap[3]) for dy in (-cap[3], cap[3])]
-        # And the jaws, which open there (they move along the grasp frame's y).
-        fingers = 0.5 * ReleaseOpening(st)
-        jaws = [g[:2] + sign * (fingers + FINGER_OUTER_M) * X.rotation().col(1)[:2] for sign in (-1.0, 1.0)]
-        points = np.array(corners + jaws + [g[:2], base[:2]])
-        static, wp = self.model.static, self.waypoints
-        lowest, tip_z = float(cap[2] - cap[3]), float(tip.translation()[2])
-        options = []  # (the fall left after the release [m], shift, drop)
-        for shift, pile in ReleaseSpots(points, lo, hi, np.array(lying), best=RELEASE_SPOTS, cap=cap[[0, 1, 3]]):
-            drop = min(lowest - (pile + self.settings.release_clearance), tip_z - (pile + 2.0 * self.settings.release_clearance))
-            if drop <= 0.005 and not options:
-                return None  # low enough over the best spot already: let go here
-            options += [(lowest - fraction * drop - pile, shift, fraction * drop) for fraction in (1.0, 0.8, 0.6, 0.4, 0.2)
-                        if fraction * drop > 0.005]  # fmt: skip
-        over = {}
-        for _, shift, drop in sorted(options, key=lambda o: o[0]):
-            key = tuple(np.round(shift, 6))
-            if key not in over:
-                over[key] = self.model.SolveIK(RigidTransform(X.rotation(), g + [shift[0], shift[1], 0.0]), q_cmd,
-                                               position_tolerance=0.002, angle_tolerance=0.05)  # fmt: skip
-            q_over, ok = over[key]
-            if not ok:
-                continue
-            X_low = RigidTransform(X.rotation(), g + [shift[0], shift[1], -drop])
-            q_low, ok = self.model.SolveIK(X_low, q_over, position_tolerance=0.002, angle_tolerance=0.05)
-            if not ok:
-                continue
-            with static.Ignoring(wp.Bodies([*st.removed, st.target])):
-                # Down in one straight joint-space line (its footprint shift on the way: a stop
-                # at q_over, a centimetre off, made a spline that bends back on itself, 0.1 s
-                # slower), the jaws closed on the stipe; and, opened by the release, back up to
-                # q_over (jaws that opened against a wall held the arm there for 50 s).
-                if (static.SplineFree(np.stack([q_cmd, q_low]), CLOSED_FINGER)
-                        and static.SplineFree(np.stack([q_low, q_over]), fingers)):  # fmt: skip
-                    return q_over, q_low
-        return None
+        """(q_over, q_low, via): the release pose in the crate for a carry ending at `q_cmd`, and
+        the way down to it (planning/release.py), or None."""
+        return release.ReleasePose(self, st, obs, q_cmd)
+
+    def ClearOfPile(self, st: PlannerState, obs: Observation, waypoints: np.ndarray) -> bool:
+        """Whether the spline through `waypoints` [K, n] keeps the carried mushroom and the
+        fingertips clear of the mushrooms lying in the crate (planning/release.py)."""
+        return release.PileRoute(self.model, release.Pile(self, st, obs), waypoints)
 
     # ------------------------------------------------------------------ tick
     def Step(self, previous: PlannerState, obs: Observation) -> PlannerState:

@@ -87,13 +87,14 @@ def LoweredCarry(core, st: PlannerState, obs: Observation, waypoints: np.ndarray
     that is quicker than the carry and LOWER's straight line down after it: the natural spline
     through the path and the release pose, with the drop pose left out (the corner cut) or
     kept, when it is free of the static scene with the carried mushroom on the hand (no
-    margin; the way down as `ReleasePose` checks it). Both are timed with the carry's hand
+    margin; the way down as `ReleasePose` checks it) and of the mushrooms in the crate. Both are timed with the carry's hand
     acceleration limit: a turn from across to down at the corner must slow down anyway, and a
     spline that swings wide can take longer than the stop. Sets `st.exit_via` and
     `st.lower_to` for the quicker one (CARRY ends at the release pose); None: the carry ends
-    over the crate and LOWER goes down from there."""
+    over the crate and LOWER goes down from there (also where the way down must go over its spot
+    first, clear of the mushrooms in the crate: planning/release.py)."""
     release = core.ReleasePose(st, obs, waypoints[-1])
-    if release is None:
+    if release is None or len(release[2]):
         return None
     wp, static, limit = core.waypoints, core.model.static, core.CarryAcceleration(st.target)
     best = reference.duration + wp.HeldReference(np.stack([waypoints[-1], release[1]]), limit).duration
@@ -101,10 +102,11 @@ def LoweredCarry(core, st: PlannerState, obs: Observation, waypoints: np.ndarray
     chosen = None
     with static.Ignoring(wp.Bodies([*st.removed, st.target])), static.Holding(held):
         for joined in (np.vstack([waypoints[:-1], release[1]]), np.vstack([waypoints, release[1]])):
-            if static.SplineFree(joined, CLOSED_FINGER) and (timed := wp.HeldReference(joined, limit)).duration < best - LOWER_GAIN_S:
+            if (static.SplineFree(joined, CLOSED_FINGER) and core.ClearOfPile(st, obs, joined)
+                    and (timed := wp.HeldReference(joined, limit)).duration < best - LOWER_GAIN_S):  # fmt: skip
                 best, chosen = timed.duration, timed
     if chosen is not None:
-        st.exit_via, st.lower_to = release
+        st.exit_via, st.lower_to, st.lower_via = release
     return chosen
 
 
@@ -153,7 +155,7 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray, obs: Optional[Obse
         return wp.PullOutReference(np.vstack([q_cmd, tp.lift[1:]]))
     if st.mode == Mode.CARRY:
         # Nothing lowered yet (a carry planned again drops what an earlier plan of it chose).
-        st.exit_via, st.lower_to = None, None
+        st.exit_via, st.lower_to, st.lower_via = None, None, ()
         # To the drop pose with the wrist turned the way it is (the jaws and the crate are symmetric).
         waypoints = path(wp.DropFrom(q_cmd), fingers=CLOSED_FINGER, held=st.target, via=() if tp is None else tp.stages_out,
                          held_spheres=st.held_spheres)  # fmt: skip
@@ -163,10 +165,12 @@ def PhaseReference(core, st: PlannerState, q_cmd: np.ndarray, obs: Optional[Obse
         lowered = None if obs is None else LoweredCarry(core, st, obs, waypoints, reference)
         return reference if lowered is None else lowered
     if st.mode == Mode.LOWER and st.lower_to is not None:
-        # At free-space speed, straight down (a re-timing on the way down too): the way down was
-        # checked against the crate, and the mushroom is still in the hand (TOPP-RA brings it to
-        # rest at the release height).
-        return wp.HeldReference(np.vstack([q_cmd, st.lower_to]), core.CarryAcceleration(st.target))
+        # At free-space speed, straight down (a re-timing on the way down too), or over the spot
+        # first where the straight line passes over the pile (until the hand is on its way down
+        # from there): the way down was checked against the crate and the pile, and the
+        # mushroom is still in the hand (TOPP-RA brings it to rest at the release height).
+        via = [q for q in st.lower_via if wp.Height(q_cmd) > wp.Height(q) - 0.01]
+        return wp.HeldReference(np.vstack([q_cmd, *via, st.lower_to]), core.CarryAcceleration(st.target))
     if st.mode == Mode.IDLE and wp.TravelTime(q_cmd, park) <= PARK_TOLERANCE_S:
         return None  # near the hub already (out of the crate after a release): wait there
     if st.mode in (Mode.RETREAT, Mode.IDLE):
@@ -342,7 +346,7 @@ def StepTask(core, st: PlannerState, obs: Observation, q_cmd: np.ndarray) -> Non
         release = core.ReleasePose(st, obs, q_cmd if done else st.reference.value(st.reference.duration))
         if release is not None:
             # Over the crate, down, and after the release straight up again the same way.
-            st.exit_via, st.lower_to = release
+            st.exit_via, st.lower_to, st.lower_via = release
             hand_over()
             SetMode(st, Mode.LOWER, t)
         elif done:  # already low enough (or no crate known): let go here, at rest

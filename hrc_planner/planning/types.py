@@ -235,6 +235,7 @@ class PlannerState:
     # gate keep it clear of the scene.
     held_spheres: Optional[tuple] = None
     lower_to: Optional[np.ndarray] = None  # LOWER's end: the release pose in the crate [n]
+    lower_via: tuple = ()  # the configurations [n] LOWER passes first (over the spot, clear of the pile)
     exit_via: Optional[np.ndarray] = None  # leave the crate straight up to here first [n]
     # The reference when it is only its phase's first leg, which ends at rest (planning/task.py):
     # out of the crate to `exit_via`, or the pull-out's stretch along the stipe.
