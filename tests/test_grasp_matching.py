@@ -73,8 +73,22 @@ def test_candidate_far_from_every_mushroom_gets_none():
     (0.6, False, "angle"),  # the jaws would close along the stipe
 ])  # fmt: skip
 def test_validation_rejects(fraction, jaw_across, reason):
-    (g,), reasons = MatchGrasps([_detected(_on_stipe(0, fraction), jaw_across)], _stipes())
+    cfg = MatchConfig(clamp_to_band=False)
+    (g,), reasons = MatchGrasps([_detected(_on_stipe(0, fraction), jaw_across)], _stipes(), cfg)
     assert reasons == [reason] and g.mushroom_id is None
+
+
+@pytest.mark.parametrize("fraction, moved_to", [(0.15, 0.4), (0.95, 0.85), (0.6, 0.6)])
+def test_a_grasp_outside_the_grip_band_is_moved_along_its_stipe_into_it(fraction, moved_to):
+    """The network found the stipe and the jaws' angle: the pads close on the upper middle."""
+    s = _stipes()
+    (g,), reasons = MatchGrasps([_detected(_on_stipe(0, fraction))], s)
+    assert reasons == ["matched"] and g.mushroom_id == 0
+    q = g.X_WG.translation()
+    assert np.linalg.norm(np.cross(q - s.root[0], s.axis[0])) < 1e-9  # on the axis
+    assert np.dot(q - s.root[0], s.axis[0]) == pytest.approx(moved_to * s.length[0])
+    (g,), reasons = MatchGrasps([_detected(_on_stipe(0, fraction), False)], s)  # the jaws along it
+    assert reasons == ["angle"] and g.mushroom_id is None
 
 
 def test_reach_and_workspace():

@@ -8,8 +8,9 @@ from the grasp's own 3-D position against the scene the planner knows (the shelf
 laid out, and the tracked cap centres of the `mushroom_caps` signal), never through the
 simulator's body poses. It then
 
-- validates the network's output: the point lies within `max_distance` of a stipe axis, at
-  `grip_band` of the visible stipe (the upper middle), the image jaw axis crosses the stipe's
+- validates the network's output: the point lies within `max_distance` of a stipe axis (and is
+  moved along it into `grip_band` of the visible stipe, the upper middle: the pads close
+  there whatever height the network chose), the image jaw axis crosses the stipe's
   image direction within `max_angle_deg`, the stipe is not seen end-on, the point is within
   the arm's reach and the robot's workspace, and the mushroom is still on its bag;
 - completes the 3-D frame in the `GraspCandidate` convention (hrc_planner.grasp.types): one
@@ -79,8 +80,11 @@ class StipeGeometry:
 class MatchConfig:
     """Attributes:
         max_distance: most distance of the lifted grasp point from a stipe axis [m].
-        grip_band: accepted positions along the visible stipe, fractions from the bag (0) to
-            the gills (1): the upper middle.
+        grip_band: the positions along the visible stipe the jaws take it at, fractions from
+            the bag (0) to the gills (1): the upper middle.
+        clamp_to_band: a grasp on a stipe outside `grip_band` is moved along its stipe into
+            the band (the network found the stipe and its jaw angle; where along the stipe
+            the pads close is the geometry's choice); False: it is refused ("band").
         max_angle_deg: most angle between the network's jaw axis and the normal of the
             stipe's image direction (both in the image plane) [deg].
         min_side_view: least sine of the angle between the camera ray and the stipe (an
@@ -99,6 +103,7 @@ class MatchConfig:
 
     max_distance: float = 0.02
     grip_band: tuple[float, float] = (0.4, 0.85)
+    clamp_to_band: bool = True
     max_angle_deg: float = 35.0
     min_side_view: float = 0.35
     min_clearance: float = 0.008
@@ -179,7 +184,10 @@ def MatchGrasps(grasps: Sequence[GraspCandidate], stipes: StipeGeometry, cfg: Ma
         elif not present[j]:
             reason = "gone"
         elif not lo <= s[j] / stipes.length[j] <= hi:
-            reason = "band"
+            if cfg.clamp_to_band:
+                s[j] = float(np.clip(s[j], lo * stipes.length[j], hi * stipes.length[j]))
+            else:
+                reason = "band"
         a, z_cam = stipes.axis[j], R[:, 2]
         a_img = a - np.dot(a, z_cam) * z_cam  # the stipe's direction in the image plane
         if reason == "matched" and np.linalg.norm(a_img) < cfg.min_side_view:
