@@ -1,4 +1,5 @@
-"""Conflicts over a mushroom and the robot's retreats, counted from a run's sampled timelines.
+"""Conflicts over a mushroom, the robot's retreats and its cycles, counted from a run's sampled
+timelines.
 
 Pure bookkeeping (no Drake), fed by the run loop (`hrc_planner.sim.run.WorldManager`) once per
 step with what the planner's plan and the operator's status report (docs/metrics.md):
@@ -12,6 +13,10 @@ step with what the planner's plan and the operator's status report (docs/metrics
   `COMMITTED_MODES` (the task machine then backs out: RETREAT). The reported modes HOLD and
   EVADE mask the task mode (braking, evading), so the last other mode is the one that counts.
   After the pick (CARRY, LOWER, RELEASE) the target ends without a retreat.
+- A robot *cycle* (`RobotCycles`) runs from the step the mushroom first becomes the planner's
+  target since the robot's last pick to the release of the jaws in the crate. A mushroom given
+  up and gone for again after another pick starts its cycle at the second try: no two cycles
+  overlap (a revisit counted from its first try held the other pick's cycle too).
 """
 
 from __future__ import annotations
@@ -76,3 +81,23 @@ class RetreatCounter:
             self._target, self._mode = target, None
         if mode not in MASKING_MODES:
             self._mode = mode
+
+
+class RobotCycles:
+    """The robot's cycle times (module docstring)."""
+
+    def __init__(self):
+        self.targeted_at: dict[int, float] = {}  # first went for, since the last pick [s]
+        self.cycle_times: list[float] = []
+
+    def Target(self, t: float, target: Optional[int]) -> None:
+        """The planner's target at time t [s] (None: none)."""
+        if target is not None:
+            self.targeted_at.setdefault(target, t)
+
+    def Pick(self, released_t: float, mushroom: int) -> None:
+        """`mushroom` lies in the robot's crate, let go at `released_t` [s]: its cycle ends there,
+        and the tries before it at other mushrooms are forgotten."""
+        if mushroom in self.targeted_at:
+            self.cycle_times.append(released_t - self.targeted_at[mushroom])
+        self.targeted_at = {m: t0 for m, t0 in self.targeted_at.items() if t0 >= released_t and m != mushroom}

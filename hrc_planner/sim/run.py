@@ -30,7 +30,7 @@ from hrc_planner.errors import WriteBytesAtomic
 from hrc_planner.planning.types import MushroomStatus
 from hrc_planner.sim.scenario import Scenario
 from hrc_planner.sim.station import HrcStation, MakeHrcStation, OperatorGripPoint
-from hrc_planner.sim.conflicts import MASKING_MODES, ConflictCounter, OperatorHeadingFor, RetreatCounter
+from hrc_planner.sim.conflicts import MASKING_MODES, ConflictCounter, OperatorHeadingFor, RetreatCounter, RobotCycles
 from hrc_planner.sim.delays import ResponseTimeline
 from hrc_planner.sim.sleeping import SettledMushrooms
 
@@ -139,8 +139,7 @@ class WorldManager:
         # picked, in place of their weld constraints.
         wc.Anchor(plant, self.plant_context)
         self.picked_robot = self.picked_operator = self.dropped = 0
-        self.cycle_times: list[float] = []
-        self.targeted_at: dict[int, float] = {}  # when the robot first went for each mushroom
+        self.cycles = RobotCycles()
         self.last_target: Optional[int] = None
         self.released_at: dict[int, float] = {}
         self.operator_holding: Optional[int] = None
@@ -261,8 +260,8 @@ class WorldManager:
             self.solve_ms.append(diag.solve_ms)
             self._qp_ticks = diag.qp_ticks
         self.diagnostics = diag
-        if plan.target_id is not None and plan.target_id != self.last_target:
-            self.targeted_at.setdefault(plan.target_id, t)
+        if plan.target_id != self.last_target:
+            self.cycles.Target(t, plan.target_id)
         self.last_target = plan.target_id
         if plan.mode in ("IDLE", "HOLD"):
             self.robot_idle_s += self.step
@@ -288,8 +287,7 @@ class WorldManager:
                 if np.all(p >= self.crate_lo) and np.all(p <= self.crate_hi):
                     self.status[i] = IN_CRATE
                     self.picked_robot += 1
-                    if i in self.targeted_at:  # the cycle ends where the jaws let go in the crate
-                        self.cycle_times.append(self.released_at[i] - self.targeted_at[i])
+                    self.cycles.Pick(self.released_at[i], int(i))  # where the jaws let go in the crate
                     self.response.Pick(self.released_at[i], int(i))
                 else:
                     self.status[i] = LOST
@@ -530,13 +528,13 @@ def Simulate(
     response = world.response.Metrics(max(duration, t))  # t: the last step (duration is rounded)
     robot_on = station.scenario.planner.enabled
     op_status = world.operator_status
-    cycles = world.cycle_times + world.operator_cycle_times
+    cycles = world.cycles.cycle_times + world.operator_cycle_times
     return RunMetrics(
         duration_s=duration,
         picked_robot=world.picked_robot,
         picked_operator=world.picked_operator,
         dropped=world.dropped,
-        cycle_time_s=float(np.mean(world.cycle_times)) if world.cycle_times else None,
+        cycle_time_s=float(np.mean(world.cycles.cycle_times)) if world.cycles.cycle_times else None,
         min_separation_m=float(world.min_separation) if np.isfinite(world.min_separation) else None,
         robot_operator_contacts=world.contacts,
         peak_force_n=float(np.max(report.peak_force_n)) if world.n else 0.0,
