@@ -25,7 +25,7 @@ Q_A = Q_HOME + np.array([0.9, 0.5, 0.0, 0.6, 0.0, -0.2, 0.0])
 Q_B = Q_HOME + np.array([-0.9, 0.5, 0.0, 0.6, 0.0, -0.2, 0.0])
 
 
-def _BoxModel(X_WB: RigidTransform, size) -> PlanningModel:
+def _BoxModel(X_WB: RigidTransform, size, path_config=None) -> PlanningModel:
     def add(plant):
         arm = M.AddPanda(plant).arm
         inst = plant.AddModelInstance("board")
@@ -34,7 +34,24 @@ def _BoxModel(X_WB: RigidTransform, size) -> PlanningModel:
         plant.RegisterCollisionGeometry(body, RigidTransform(), Box(*size), "board", CoulombFriction(0.5, 0.5))
         return arm
 
-    return PlanningModel(add, M.PANDA_ARM_JOINTS, M.PANDA_GRASP_FRAME, finalize_callback=M.ApplyPandaCollisionFilters)
+    return PlanningModel(add, M.PANDA_ARM_JOINTS, M.PANDA_GRASP_FRAME, finalize_callback=M.ApplyPandaCollisionFilters,
+                         path_config=path_config)  # fmt: skip
+
+
+def test_the_checks_give_the_same_answers_on_two_threads():
+    """Edge and batched checks on two threads (`PathConfig.threads`) answer as on one."""
+    from hrc_planner.planning.paths import PathConfig
+
+    X = RigidTransform([0.45, 0.0, 0.35])
+    one, two = _BoxModel(X, (0.3, 0.6, 0.02)), _BoxModel(X, (0.3, 0.6, 0.02), PathConfig(threads=2))
+    assert two.static.parallelism.num_threads() == 2
+    rng = np.random.default_rng(3)
+    qs = [Q_HOME + rng.normal(0.0, 0.6, 7) for _ in range(41)]
+    edges = [(one.static.EdgeFree(a, b, 0.02), two.static.EdgeFree(a, b, 0.02)) for a, b in zip(qs[:-1], qs[1:])]
+    assert all(x == y for x, y in edges) and 0 < sum(x for x, _ in edges) < len(edges)  # some free, some not
+    polylines = [(one.static.PolylineFree(np.stack(qs[k:k + 3]), 0.02), two.static.PolylineFree(np.stack(qs[k:k + 3]), 0.02))
+                 for k in range(0, 30, 3)]  # fmt: skip
+    assert all(x == y for x, y in polylines)
 
 
 @pytest.fixture(scope="module")

@@ -57,6 +57,8 @@ class PathConfig:
         seed: OMPL's random seed (fixed: the same query gives the same path).
         searches: RRTConnect searches per query whose straight edge is blocked; the fastest of
             their paths and the via detour (by the joint travel at the speed limits) is kept.
+        threads: threads of the checker's edge checks and batched configuration checks
+            (Drake's Parallelism; the same answers with any number).
     """
 
     padding: float = 0.005
@@ -67,6 +69,7 @@ class PathConfig:
     densify: float = 0.08
     seed: int = 1
     searches: int = 2
+    threads: int = 1
 
 
 @dataclass(frozen=True)
@@ -114,8 +117,10 @@ class StaticChecker:
 
     VARIANTS = 4
 
-    def __init__(self, checker, q_indices: np.ndarray, finger_indices: Sequence[int], finger_bodies: Sequence):
+    def __init__(self, checker, q_indices: np.ndarray, finger_indices: Sequence[int], finger_bodies: Sequence,
+                 threads: int = 1):  # fmt: skip
         self.checker = checker
+        self.parallelism = Parallelism(max(int(threads), 1))
         self.q_indices = np.asarray(q_indices, int)
         self.finger_indices = np.asarray(finger_indices, int)
         self.finger_bodies = [b.index() for b in finger_bodies]
@@ -254,14 +259,17 @@ class StaticChecker:
         return bool(self._active.CheckConfigCollisionFree(self.Full(q_arm, fingers)))
 
     def EdgeFree(self, q_a, q_b, fingers: float) -> bool:
-        return bool(self._active.CheckEdgeCollisionFree(self.Full(q_a, fingers), self.Full(q_b, fingers)))
+        a, b = self.Full(q_a, fingers), self.Full(q_b, fingers)
+        if self.parallelism.num_threads() > 1:
+            return bool(self._active.CheckEdgeCollisionFreeParallel(a, b, self.parallelism))
+        return bool(self._active.CheckEdgeCollisionFree(a, b))
 
     def PolylineFree(self, waypoints: np.ndarray, fingers: float) -> bool:
         """Every edge of the polyline [M, n] is free: the configurations the checker's edge
         checks would test (each edge at the edge step, ends included), in one batched call."""
         waypoints = np.atleast_2d(np.asarray(waypoints, float))
         points = Densify(waypoints, self.checker.edge_step_size()) if len(waypoints) > 1 else waypoints
-        free = self._active.CheckConfigsCollisionFree([self.Full(q, fingers) for q in points], Parallelism(1))
+        free = self._active.CheckConfigsCollisionFree([self.Full(q, fingers) for q in points], self.parallelism)
         return bool(all(free))
 
     def SplineFree(self, waypoints: np.ndarray, fingers: float) -> bool:

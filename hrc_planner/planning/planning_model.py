@@ -76,7 +76,7 @@ class PlanningModel:
         checker = SceneGraphCollisionChecker(
             model=builder.Build(), robot_model_instances=[self.robot],
             edge_step_size=self.path_config.edge_step, env_collision_padding=self.path_config.padding,
-            self_collision_padding=0.0, implicit_context_parallelism=Parallelism(1),
+            self_collision_padding=0.0, implicit_context_parallelism=Parallelism(max(self.path_config.threads, 1)),
         )  # fmt: skip
         self.diagram = checker.model()
         plant, scene_graph = self.diagram.plant(), self.diagram.scene_graph()
@@ -97,10 +97,10 @@ class PlanningModel:
         fingers_b = [plant.GetBodyByName(b, self.robot) for b in finger_bodies]
         self._finger_q = np.array(fingers_q, dtype=int)
         # Paths keep the padding from the static scene; certified motions must not touch it.
-        self.static = StaticChecker(checker, self.q_indices, fingers_q, fingers_b)
+        self.static = StaticChecker(checker, self.q_indices, fingers_q, fingers_b, self.path_config.threads)
         contact = checker.Clone()
         contact.SetPaddingAllRobotEnvironmentPairs(0.0)
-        self.contact = StaticChecker(contact, self.q_indices, fingers_q, fingers_b)
+        self.contact = StaticChecker(contact, self.q_indices, fingers_q, fingers_b, self.path_config.threads)
         self.paths = PathPlanner(self.static, self.q_lower, self.q_upper, self.path_config)
         self.spheres = MakeCollisionSpheres(plant, scene_graph, self.robot)
         self.kinematics = SphereKinematics(plant, self.spheres, self.q_indices)

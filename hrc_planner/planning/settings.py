@@ -43,6 +43,8 @@ class PlannerConfig:
         velocity_scale, acceleration_scale: fractions of the joint limits used by the QP and
             by the free-space time parameterisation (at the stipe it uses 0.25 and 0.6 of these).
         timing_backend: TOPP-RA backend, "toppra" (package) or "drake".
+        collision_threads: threads of the path layer's collision checks (paths.PathConfig
+            threads): the same paths with any number, sooner with more cores.
         pregrasp_distance: approach stand-off along the grasp approach axis [m].
         lift_distance: pull-out distance along the stipe axis after gripping [m].
         grip_force_n: grip setpoint used when the workcell gives none per mushroom [N].
@@ -96,6 +98,7 @@ class PlannerConfig:
     velocity_scale: float = 1.0
     acceleration_scale: float = 1.0
     timing_backend: str = "toppra"
+    collision_threads: int = 1
     pregrasp_distance: float = 0.09
     lift_distance: float = 0.05
     grip_force_n: float = 15.0
@@ -146,6 +149,7 @@ class PlannerConfig:
         check(self.horizon_s > 0, "horizon_s", "must be > 0")
         check(0 < self.d_stop < self.d_safe, "d_stop", "must be in (0, d_safe)")
         check(self.static_margin >= 0, "static_margin", "must be >= 0")
+        check(1 <= self.collision_threads <= 64, "collision_threads", "must be in [1, 64]")
         check(0 < self.velocity_scale <= 1, "velocity_scale", "in (0, 1]")
         check(0 < self.acceleration_scale <= 1, "acceleration_scale", "in (0, 1]")
         check(self.timing_backend in TIMING_BACKENDS, "timing_backend", f"one of {TIMING_BACKENDS}")

@@ -41,6 +41,7 @@ from hrc_planner.control.grip_policy import EstimateMushroomMass, GripAction, Gr
 from hrc_planner.grasp.oracle import OracleGraspSource
 from hrc_planner.motion.predictor import ConstantVelocityPredictor, ZeroVelocityPredictor
 from hrc_planner.motion.system import MotionPredictorSystem, OraclePredictorSystem
+from hrc_planner.planning.paths import PathConfig
 from hrc_planner.planning.planning_model import PlanningModel
 from hrc_planner.planning.system import PlannerSystem
 from hrc_planner.planning.types import MushroomStatus
@@ -406,7 +407,7 @@ def MakeHrcStation(
 
     planning_model = PlanningModel(
         add_planning_models, M.PANDA_ARM_JOINTS, M.PANDA_GRASP_FRAME,
-        finalize_callback=M.ApplyPandaCollisionFilters,
+        finalize_callback=M.ApplyPandaCollisionFilters, path_config=PathConfig(threads=scenario.planner.collision_threads),
     )  # fmt: skip
     planning_model.SetArm(q_home)
     mushroom_geometries = [planning_model.BodyGeometries(spec.name) for spec in specs]
