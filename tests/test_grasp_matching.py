@@ -130,3 +130,18 @@ def test_rolls_about_the_stipe_follow_the_network_approach():
         assert np.degrees(np.arccos(np.clip(np.dot(R[:, 2], z0), -1, 1))) == pytest.approx(roll, abs=1e-6)
     with pytest.raises(ValueError):
         MatchConfig(rolls_deg=(45.0,))
+
+
+def test_rolls_from_below_turn_from_the_approach_straight_up_at_the_stipe():
+    s = _stipes()
+    cfg = MatchConfig(rolls_deg=(0.0, 90.0), roll_reference="below")
+    out, reasons = MatchGrasps([_detected(_on_stipe(0, 0.6))], s, cfg)
+    assert reasons == ["matched"] and len(out) == 2
+    a = s.axis[0]
+    up = np.array([0.0, 0.0, 1.0]) - a[2] * a
+    z = out[0].X_WG.rotation().col(2)
+    np.testing.assert_allclose(z, up / np.linalg.norm(up), atol=1e-9)  # approaching from below
+    assert abs(np.dot(out[1].X_WG.rotation().col(2), z)) < 1e-9  # turned a quarter about the stipe
+    np.testing.assert_allclose(out[1].X_WG.rotation().col(0), a, atol=1e-9)
+    with pytest.raises(ValueError, match="roll_reference"):
+        MatchConfig(roll_reference="above")

@@ -19,10 +19,11 @@ simulator's body poses. It then
   across it). The stipe axis is therefore taken from the matched mushroom's geometry: x_G along
   the stipe toward the cap, z_G the network's approach (the camera ray) made perpendicular to
   the stipe, y_G = z_G x x_G (across the stipe). The origin is the network's point moved onto
-  the stipe axis (its position along the stipe is the network's). With `rolls_deg` beyond 0
-  the same grasp is also offered turned about the stipe by those angles (the unobservable
-  roll, completed from the geometry), after the network's own approach and at a slightly lower
-  quality, for the planner to try in that order. The opening is the network's, widened where
+  the stipe axis (its position along the stipe is the network's, within the grip band). With
+  `rolls_deg` beyond 0 the same grasp is also offered turned about the stipe by those angles
+  (the unobservable roll, completed from the geometry), after the reference approach and at a
+  slightly lower quality, for the planner to try in that order; the reference is the
+  network's approach, or with `roll_reference` "below" the approach straight up at the stipe. The opening is the network's, widened where
   it would not clear the known stipe diameter plus `min_clearance`.
 
 So the network chooses where (which mushroom, how far along its stipe), from which side (its
@@ -96,8 +97,13 @@ class MatchConfig:
         reach_origin: the arm's shoulder in world [m] (None: no reach check).
         max_reach: most distance from `reach_origin` to a grasp [m].
         workspace: [M] bool, the mushrooms the robot works on (None: all).
-        rolls_deg: rotations of the completed frame about the stipe [deg], the network's
+        rolls_deg: rotations of the completed frame about the stipe [deg], the reference
             approach (0) first; each further one lowers the quality by `roll_quality_step`.
+        roll_reference: the approach the rolls turn from: "camera" (the network's, along
+            the camera ray) or "below" (straight up at the stipe, as the oracle's first; a
+            stipe seen from below that only a grasp from directly below reaches between its
+            neighbours is missed by turns of the camera's approach); a stipe standing
+            vertical falls back to the camera's.
         roll_quality_step: quality given up per further roll.
     """
 
@@ -114,6 +120,7 @@ class MatchConfig:
     workspace: Optional[Sequence[bool]] = field(default=None)
     rolls_deg: tuple[float, ...] = (0.0,)
     roll_quality_step: float = 0.01
+    roll_reference: str = "camera"
 
     def __post_init__(self):
         lo, hi = self.grip_band
@@ -125,7 +132,9 @@ class MatchConfig:
             raise ValueError("need 0 < max_angle_deg <= 90 and 0 <= min_side_view < 1")
         self.rolls_deg = tuple(float(r) for r in self.rolls_deg)
         if not self.rolls_deg or self.rolls_deg[0] != 0.0 or self.roll_quality_step < 0:
-            raise ValueError("rolls_deg must start with 0 (the network's approach); roll_quality_step >= 0")
+            raise ValueError("rolls_deg must start with 0 (the reference approach); roll_quality_step >= 0")
+        if self.roll_reference not in ("camera", "below"):
+            raise ValueError(f"roll_reference must be 'camera' or 'below', got {self.roll_reference!r}")
 
 
 def Present(stipes: StipeGeometry, caps: Optional[np.ndarray] = None, status=None,
@@ -204,6 +213,10 @@ def MatchGrasps(grasps: Sequence[GraspCandidate], stipes: StipeGeometry, cfg: Ma
             continue
         z_0 = z_cam - np.dot(z_cam, a) * a
         z_0 /= np.linalg.norm(z_0)
+        if cfg.roll_reference == "below":
+            up = np.array([0.0, 0.0, 1.0]) - a[2] * a
+            if np.linalg.norm(up) > 0.2:
+                z_0 = up / np.linalg.norm(up)
         opening = float(np.clip(g.opening, stipes.diameter[j] + cfg.min_clearance, cfg.max_opening))
         for k, roll in enumerate(np.deg2rad(cfg.rolls_deg)):
             z_G = np.cos(roll) * z_0 + np.sin(roll) * np.cross(a, z_0)

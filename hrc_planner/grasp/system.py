@@ -154,7 +154,7 @@ def MakeGraspDetectorSystem(grasp_config, camera_info: CameraInfo, X_WC: RigidTr
                             workspace=None, reach_origin=None):
     """A GraspDetectorSystem from the scenario's grasp-source block (`GraspSourceConfig`:
     kind == "grconvnet", weights, rate_hz, full_frame, top_k, min_quality, grip_band,
-    match_distance, max_angle_deg, rolls_deg, opening_margin, max_reach, hold_s); see GraspDetectorSystem
+    match_distance, max_angle_deg, rolls_deg, roll_reference, opening_margin, max_reach, hold_s); see GraspDetectorSystem
     and MatchConfig for the other arguments. The jaw opening is the network's (stipe diameter +
     the margin of its training data, in its config.json), widened to the matched stipe's
     diameter + `opening_margin` where narrower."""
@@ -170,7 +170,7 @@ def MakeGraspDetectorSystem(grasp_config, camera_info: CameraInfo, X_WC: RigidTr
         max_distance=getattr(g, "match_distance", 0.02), grip_band=tuple(getattr(g, "grip_band", (0.4, 0.85))),
         max_angle_deg=getattr(g, "max_angle_deg", 35.0), min_clearance=getattr(g, "opening_margin", 0.008),
         max_reach=getattr(g, "max_reach", 0.82), reach_origin=reach_origin, workspace=workspace,
-        rolls_deg=tuple(getattr(g, "rolls_deg", (0.0,))),
+        rolls_deg=tuple(getattr(g, "rolls_deg", (0.0,))), roll_reference=getattr(g, "roll_reference", "camera"),
     )  # fmt: skip
     return GraspDetectorSystem(det, camera_info, X_WC, rate_hz=g.rate_hz, crop=crop,
                                full_frame=getattr(g, "full_frame", False), stipes=stipes, match=match,
