@@ -4,8 +4,9 @@
 and the straight way down to it. The mushrooms already lying in the crate are not in the
 planning scene (they move as they land), so the way down is checked against them here
 (`ClearOfPile`): wherever the carried mushroom's footprint (its cap's disc, its stipe beyond the
-pads) or a fingertip passes over one of them (its disc of `LYING_RADII` cap radii about its cap
-centre), it must stay above that one's top by half the release clearance. The way down shifts
+pads) or the fingertips pass over one of them (its disc of `LYING_RADII` cap radii about its cap
+centre, as `ReleaseSpots` keeps the footprint off it), it must stay above that one's top by half
+the release clearance. The way down shifts
 the footprint over the chosen spot as it goes; a shift over the pile that the check refuses
 goes over the spot at the carry's height first and straight down from there (`PileRoute`).
 Without it, `learned_grasps` seed 0 (60 s) swept the carried stipe sideways, 6 cm, across the
@@ -31,8 +32,6 @@ RELEASE_SPOTS = 5
 # The outer face of each finger beyond its position, along the jaws [m] (the jaws opened wide,
 # 8 cm, reach 5.2 cm from the grasp frame to each side).
 FINGER_OUTER_M = 0.012
-# The radius about a fingertip and about the carried stipe's end that the pile check keeps [m].
-TIP_RADIUS_M = 0.01
 # The joint-space step at which a way down is checked against the pile [rad].
 PILE_STEP_RAD = 0.01
 
@@ -86,9 +85,11 @@ def ClearOfPile(model, pile: CratePile, configurations: Sequence[np.ndarray]) ->
     for q in configurations:
         X = model.X_WG(q)
         cap = X.multiply(pile.cap_G)
+        # The footprint `ReleaseSpots` places: the cap's disc, the stipe's end beyond the pads
+        # and the fingertips (between the pads) as points, so a spot it chose passes.
         parts = ((cap, pile.cap_radius, cap[2] - pile.cap_radius),
-                 (end := X.multiply(-pile.cap_G), TIP_RADIUS_M, end[2]),  # the stipe beyond the pads
-                 (tip := X.multiply(pile.tip_G), TIP_RADIUS_M, tip[2]))  # fmt: skip
+                 (end := X.multiply(-pile.cap_G), 0.0, end[2]),
+                 (tip := X.multiply(pile.tip_G), 0.0, tip[2]))  # fmt: skip
         for p, r, low in parts:
             over = np.linalg.norm(centres - p[:2], axis=1) < radii + r
             if np.any(over & (low < tops + keep)):
