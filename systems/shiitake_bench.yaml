@@ -87,9 +87,9 @@ no_operator:
 # (the stipes show under the caps, and the arm at home hides little); the network reads the
 # whole 640x480 frame, where stipes 0.3-0.8 m away appear at about its training scale. Its
 # grasps are matched to the shelf's stipes by position (hrc_planner.grasp.matching), moved into
-# the grip band along the stipe, and offered turned about the stipe from straight below (the one
-# view shows the jaws' angle, not the roll; seen from the camera's side, most of these stipes
-# are reached between their neighbours only from below).
+# the grip band along the stipe, and offered turned about the stipe from the network's approach
+# and then from straight below (the one view shows the jaws' angle, not the roll; some of these
+# stipes are reached between their neighbours only from below).
 learned_grasps:
   <<: *defaults
   operator: *operator_beside_robot
@@ -113,7 +113,7 @@ learned_grasps:
     full_frame: true
     grip_band: [0.45, 0.8]
     rolls_deg: [0.0, -45.0, 45.0, -90.0, 90.0]
-    roll_reference: below
+    roll_reference: both
 
 # The operator's reaches follow real arm extensions from the CMU mocap clips (speed profile,
 # path and timing), read from ../shared/data/cmu_mocap_convseq2seq (or operator.mocap_root).

@@ -143,5 +143,10 @@ def test_rolls_from_below_turn_from_the_approach_straight_up_at_the_stipe():
     np.testing.assert_allclose(z, up / np.linalg.norm(up), atol=1e-9)  # approaching from below
     assert abs(np.dot(out[1].X_WG.rotation().col(2), z)) < 1e-9  # turned a quarter about the stipe
     np.testing.assert_allclose(out[1].X_WG.rotation().col(0), a, atol=1e-9)
+    both = MatchGrasps([_detected(_on_stipe(0, 0.6))], s, MatchConfig(rolls_deg=(0.0, 90.0), roll_reference="both"))[0]
+    camera = MatchGrasps([_detected(_on_stipe(0, 0.6))], s, MatchConfig(rolls_deg=(0.0, 90.0)))[0]
+    assert len(both) == 4 and [g.quality for g in both] == sorted((g.quality for g in both), reverse=True)
+    for g, h in zip(both, camera + out):  # the camera's rolls, then those from below
+        assert g.X_WG.IsNearlyEqualTo(h.X_WG, 1e-12)
     with pytest.raises(ValueError, match="roll_reference"):
         MatchConfig(roll_reference="above")

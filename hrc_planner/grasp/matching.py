@@ -23,8 +23,9 @@ simulator's body poses. It then
   `rolls_deg` beyond 0 the same grasp is also offered turned about the stipe by those angles
   (the unobservable roll, completed from the geometry), after the reference approach and at a
   slightly lower quality, for the planner to try in that order; the reference is the
-  network's approach, or with `roll_reference` "below" the approach straight up at the stipe. The opening is the network's, widened where
-  it would not clear the known stipe diameter plus `min_clearance`.
+  network's approach, or with `roll_reference` "below" the approach straight up at the stipe,
+  or with "both" the network's rolls first and then those from below. The opening is the
+  network's, widened where it would not clear the known stipe diameter plus `min_clearance`.
 
 So the network chooses where (which mushroom, how far along its stipe), from which side (its
 approach first) and whether the jaw angle fits; the scene's geometry validates and completes it.
@@ -40,6 +41,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from hrc_planner.grasp.types import GraspCandidate
 
+# What the offered rolls about the stipe turn from (`MatchConfig.roll_reference`).
+ROLL_REFERENCES = ("camera", "below", "both")
 # Why a detector grasp got no mushroom (`MatchGrasps`' reasons), in the order they are checked.
 REASONS = ("matched", "no_stipe", "gone", "band", "angle", "end_on", "reach")
 
@@ -100,10 +103,11 @@ class MatchConfig:
         rolls_deg: rotations of the completed frame about the stipe [deg], the reference
             approach (0) first; each further one lowers the quality by `roll_quality_step`.
         roll_reference: the approach the rolls turn from: "camera" (the network's, along
-            the camera ray) or "below" (straight up at the stipe, as the oracle's first; a
+            the camera ray), "below" (straight up at the stipe, as the oracle's first; a
             stipe seen from below that only a grasp from directly below reaches between its
-            neighbours is missed by turns of the camera's approach); a stipe standing
-            vertical falls back to the camera's.
+            neighbours is missed by turns of the camera's approach), or "both" (the camera's
+            rolls, then those from below); a stipe standing vertical has no approach from
+            below (the camera's only).
         roll_quality_step: quality given up per further roll.
     """
 
@@ -133,8 +137,8 @@ class MatchConfig:
         self.rolls_deg = tuple(float(r) for r in self.rolls_deg)
         if not self.rolls_deg or self.rolls_deg[0] != 0.0 or self.roll_quality_step < 0:
             raise ValueError("rolls_deg must start with 0 (the reference approach); roll_quality_step >= 0")
-        if self.roll_reference not in ("camera", "below"):
-            raise ValueError(f"roll_reference must be 'camera' or 'below', got {self.roll_reference!r}")
+        if self.roll_reference not in ROLL_REFERENCES:
+            raise ValueError(f"roll_reference must be one of {ROLL_REFERENCES}, got {self.roll_reference!r}")
 
 
 def Present(stipes: StipeGeometry, caps: Optional[np.ndarray] = None, status=None,
@@ -211,16 +215,22 @@ def MatchGrasps(grasps: Sequence[GraspCandidate], stipes: StipeGeometry, cfg: Ma
         if reason != "matched":
             out.append(replace(g, mushroom_id=None))
             continue
-        z_0 = z_cam - np.dot(z_cam, a) * a
-        z_0 /= np.linalg.norm(z_0)
-        if cfg.roll_reference == "below":
-            up = np.array([0.0, 0.0, 1.0]) - a[2] * a
-            if np.linalg.norm(up) > 0.2:
-                z_0 = up / np.linalg.norm(up)
+        z_camera = z_cam - np.dot(z_cam, a) * a
+        references = []
+        if cfg.roll_reference in ("camera", "both"):
+            references.append(z_camera / np.linalg.norm(z_camera))
+        up = np.array([0.0, 0.0, 1.0]) - a[2] * a
+        if cfg.roll_reference in ("below", "both") and np.linalg.norm(up) > 0.2:
+            references.append(up / np.linalg.norm(up))
+        if not references:  # "below" for a stipe standing vertical
+            references.append(z_camera / np.linalg.norm(z_camera))
         opening = float(np.clip(g.opening, stipes.diameter[j] + cfg.min_clearance, cfg.max_opening))
-        for k, roll in enumerate(np.deg2rad(cfg.rolls_deg)):
-            z_G = np.cos(roll) * z_0 + np.sin(roll) * np.cross(a, z_0)
-            X_WG = RigidTransform(RotationMatrix(np.column_stack([a, np.cross(z_G, a), z_G])), p_G)
-            quality = max(float(g.quality) - k * cfg.roll_quality_step, 0.0)
-            out.append(GraspCandidate(X_WG, opening, quality, j))
+        k = 0
+        for z_0 in references:
+            for roll in np.deg2rad(cfg.rolls_deg):
+                z_G = np.cos(roll) * z_0 + np.sin(roll) * np.cross(a, z_0)
+                X_WG = RigidTransform(RotationMatrix(np.column_stack([a, np.cross(z_G, a), z_G])), p_G)
+                quality = max(float(g.quality) - k * cfg.roll_quality_step, 0.0)
+                out.append(GraspCandidate(X_WG, opening, quality, j))
+                k += 1
     return out, reasons

@@ -227,7 +227,8 @@ class GraspSourceConfig:
     # Turns of a detected grasp about its stipe offered after the network's own approach (0)
     # [deg]: one view does not show the roll about the stipe (hrc_planner.grasp.matching).
     rolls_deg: list[float] = dc.field(default_factory=lambda: [0.0])
-    # What the rolls turn from: "camera" (the network's approach) or "below" (straight up at the stipe).
+    # What the rolls turn from: "camera" (the network's approach), "below" (straight up at the
+    # stipe) or "both" (the camera's, then from below).
     roll_reference: str = "camera"
     max_reach: float = 0.82  # most distance from the arm's shoulder to a grasp [m]
     hold_s: float = 3.0  # a mushroom's candidates outlive the last frame that showed it [s]
@@ -248,7 +249,8 @@ class GraspSourceConfig:
         _check(self.hold_s >= 0, f"{key}.hold_s", "must be >= 0")
         _check(bool(self.rolls_deg) and self.rolls_deg[0] == 0 and all(abs(r) <= 180 for r in self.rolls_deg),
                f"{key}.rolls_deg", "must start with 0 (the reference approach), each within +-180")  # fmt: skip
-        _check(self.roll_reference in ("camera", "below"), f"{key}.roll_reference", "must be 'camera' or 'below'")
+        _check(self.roll_reference in ("camera", "below", "both"), f"{key}.roll_reference",
+               "must be camera, below or both")  # fmt: skip
 
 
 @dc.dataclass
