@@ -59,6 +59,9 @@
     kind: oracle
   planner: &planner
     mode: independent
+    # The path layer's collision checks on both cores (the same paths as on one): 60 s of
+    # default at a real-time factor of 1.09 (median of 3) against 1.01 on one (bench/simulate.py).
+    collision_threads: 2
     rate_hz: 10.0
     knots: 8
     horizon_s: 0.8
