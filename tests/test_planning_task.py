@@ -301,15 +301,22 @@ def test_a_phase_ending_before_the_next_tick_hands_over_on_this_one():
             return q_over, q_low, ()
 
     core = OverTheCrate(PlannerConfig(rate_hz=10.0), Chooses(0, plan))
+    st, q = _CarryEndsOverTheCrate(core, plan)
+    assert st.mode == Mode.LOWER and st.gripper[0] == 1.0
+    np.testing.assert_allclose(ends[-1], Q_DROP)
+    np.testing.assert_allclose(st.reference.value(0.0), q)
+    np.testing.assert_allclose(st.reference.value(st.reference.duration), q_low)
+
+
+def _CarryEndsOverTheCrate(core, plan):
+    """A carry holding the target, one tick before its reference ends at Q_DROP, stepped once:
+    (its state, the commanded arm of that tick)."""
     st = PlannerState(mode=Mode.CARRY, target=0, target_plan=plan, gripper=(1.0, 0.03, 9.0))
     st.reference = Line([Q_DROP + 0.2, Q_DROP])
     st.tau = st.reference.duration - 0.05
     q = st.reference.value(st.tau)
     StepTask(core, st, Obs(4.0, q, [HELD]), q)
-    assert st.mode == Mode.LOWER and st.gripper[0] == 1.0
-    np.testing.assert_allclose(ends[-1], Q_DROP)
-    np.testing.assert_allclose(st.reference.value(0.0), q)
-    np.testing.assert_allclose(st.reference.value(st.reference.duration), q_low)
+    return st, q
 
 
 def test_a_lowering_that_must_pass_over_its_spot_first_goes_there_then_down():
@@ -324,11 +331,7 @@ def test_a_lowering_that_must_pass_over_its_spot_first_goes_there_then_down():
             return q_over, q_low, (q_over,)
 
     core = OverThePile(PlannerConfig(rate_hz=10.0), Chooses(0, plan))
-    st = PlannerState(mode=Mode.CARRY, target=0, target_plan=plan, gripper=(1.0, 0.03, 9.0))
-    st.reference = Line([Q_DROP + 0.2, Q_DROP])
-    st.tau = st.reference.duration - 0.05
-    q = st.reference.value(st.tau)
-    StepTask(core, st, Obs(4.0, q, [HELD]), q)
+    st, _ = _CarryEndsOverTheCrate(core, plan)
     assert st.mode == Mode.LOWER
     waypoints, _ = core.waypoints.references[-1]
     np.testing.assert_allclose(waypoints, np.stack([Q_DROP, q_over, q_low]))  # joined at the carry's end
