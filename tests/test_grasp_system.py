@@ -98,6 +98,14 @@ def test_system_ports_and_update():
         assert np.dot(R[:, 2], ray / np.linalg.norm(ray)) > 0.999  # approach along the camera ray
     with pytest.raises(ValueError):
         GraspDetectorSystem(det, CameraInfo(224, 224, 0.8), rate_hz=0)
+    # A frame without one valid depth pixel (the view blocked) gives no detections, no error.
+    ctx = sys_.CreateDefaultContext()
+    color, depth = _images(v)
+    blank = ImageDepth32F(depth.width(), depth.height())
+    blank.mutable_data[:] = np.inf
+    sys_.GetInputPort("color_image").FixValue(ctx, color)
+    sys_.GetInputPort("depth_image").FixValue(ctx, blank)
+    assert sys_.CalcDetections(ctx) == []
 
 
 @pytest.mark.skipif(not (SHIPPED / "model.safetensors").exists(), reason="shipped weights not present")

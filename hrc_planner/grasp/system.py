@@ -102,6 +102,10 @@ class GraspDetectorSystem(LeafSystem):
         rgb = np.array(color.data, copy=False)[:, :, :3]
         d = np.array(depth.data, copy=True)[:, :, 0]
         d[~np.isfinite(d)] = 0.0
+        if not np.any(d > 0):
+            # No valid depth at all (the view blocked, or everything beyond the far plane): no
+            # detections this frame; the candidates held from earlier frames age as usual.
+            return []
         if self._pose.HasValue(context):
             X_WC = self._pose.Eval(context)
         elif self._X_WC is not None:
