@@ -49,6 +49,10 @@ def _crop_resize(img: np.ndarray, t: CropTransform, size: int, interp: int) -> n
     return patch if crop == size else cv2.resize(patch, (size, size), interpolation=interp)
 
 
+class NoValidDepth(ValueError):
+    """A depth image without one valid (finite, positive) pixel."""
+
+
 def inpaint_depth(depth: np.ndarray) -> np.ndarray:
     """[H, W] depth [m] with NaN/inf/<= 0 holes filled by Navier-Stokes in-painting."""
     d = np.array(depth, dtype=np.float32)
@@ -56,7 +60,7 @@ def inpaint_depth(depth: np.ndarray) -> np.ndarray:
     if not hole.any():
         return d
     if hole.all():
-        raise ValueError("depth image has no valid pixel")
+        raise NoValidDepth("depth image has no valid pixel")
     d[hole] = 0
     scale = float(np.abs(d).max())
     pad = cv2.copyMakeBorder(d / scale, 1, 1, 1, 1, cv2.BORDER_DEFAULT)

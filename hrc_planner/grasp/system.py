@@ -28,6 +28,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageRgba8U
 
 from hrc_planner.grasp.detector import GraspDetector
+from hrc_planner.grasp.dataset import NoValidDepth
 from hrc_planner.grasp.matching import REASONS, MatchConfig, MatchGrasps, Present, StipeGeometry
 from hrc_planner.grasp.types import GraspCandidate
 
@@ -102,18 +103,19 @@ class GraspDetectorSystem(LeafSystem):
         rgb = np.array(color.data, copy=False)[:, :, :3]
         d = np.array(depth.data, copy=True)[:, :, 0]
         d[~np.isfinite(d)] = 0.0
-        if not np.any(d > 0):
-            # No valid depth at all (the view blocked, or everything beyond the far plane): no
-            # detections this frame; the candidates held from earlier frames age as usual.
-            return []
         if self._pose.HasValue(context):
             X_WC = self._pose.Eval(context)
         elif self._X_WC is not None:
             X_WC = self._X_WC
         else:
             raise RuntimeError("GraspDetectorSystem needs X_WC at construction or the camera_pose input")
-        grasps, _ = self._detector.detect_grasps(np.ascontiguousarray(rgb), d, self._K, X_WC, self._crop,
-                                                 full_frame=self._full)
+        try:
+            grasps, _ = self._detector.detect_grasps(np.ascontiguousarray(rgb), d, self._K, X_WC, self._crop,
+                                                     full_frame=self._full)
+        except NoValidDepth:
+            # No valid depth at all (the view blocked, or everything beyond the far plane): no
+            # detections this frame; the candidates held from earlier frames age as usual.
+            return []
         return grasps
 
     def Present(self, context) -> np.ndarray:
