@@ -9,7 +9,7 @@ import pytest
 
 from hrc_planner.planning.settings import PLANNER_MODES, PlannerConfig
 from hrc_planner.planning.strategies import STRATEGIES, CoPicking, Handover, Independent, MakeStrategy
-from hrc_planner.planning.task import OPEN, PhaseReference, StepEvading, StepTask
+from hrc_planner.planning.task import OPEN, GiveUp, PhaseReference, SetMode, StepEvading, StepTask
 from hrc_planner.planning.types import Mode, MushroomStatus, Observation, PlannerState, TargetPlan
 from hrc_planner.skeleton.frame import PredictedMotion
 
@@ -477,8 +477,15 @@ def test_strategies_by_name():
         assert MakeStrategy(name).name == name
     with pytest.raises(ValueError, match="planner.mode"):
         MakeStrategy("dance")
-    assert not Independent().IsMeeting(Mode.DESCEND)
-    assert CoPicking().IsMeeting(Mode.RETREAT) and not Handover().IsMeeting(Mode.RETREAT)
+    assert not Independent().IsMeeting(PlannerState(mode=Mode.DESCEND))
+    retreat = PlannerState(mode=Mode.RETREAT)
+    assert CoPicking().IsMeeting(retreat) and not Handover().IsMeeting(retreat)
+    # The retreat from a target given up backs away from a bystander, not a partner.
+    st = PlannerState(mode=Mode.APPROACH, target=0)
+    GiveUp(st, 1.0, PlannerConfig(), 0, failed=False)
+    assert st.mode == Mode.RETREAT and st.gave_up and not CoPicking().IsMeeting(st)
+    SetMode(st, Mode.APPROACH, 2.0)
+    assert not st.gave_up and CoPicking().IsMeeting(st)
 
 
 class FakeModel:

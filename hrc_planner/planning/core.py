@@ -264,13 +264,13 @@ class PlannerCore:
             st.last_skeleton = obs.skeleton
         clearance, st.safety = self.view.Clearance(
             self.model, self.monitor, obs.q, qd, current, speeds,
-            meeting=self.strategy.IsMeeting(st.mode), d_stop=s.d_stop, hand_allowance=s.hand_allowance,
+            meeting=self.strategy.IsMeeting(st), d_stop=s.d_stop, hand_allowance=s.hand_allowance,
         )  # fmt: skip
         was_evading = st.evading
         # The task pauses and the arm moves away before the stop distance is reached (the
         # operator keeps coming while the arm accelerates), and resumes with hysteresis.
         # At a meeting point the hand is meant to come close (its clearance is to the allowance).
-        enter = 0.0 if self.strategy.IsMeeting(st.mode) else EVADE_ENTER_M
+        enter = 0.0 if self.strategy.IsMeeting(st) else EVADE_ENTER_M
         st.evading = clearance < (EVADE_EXIT_M if st.evading else enter)
         if was_evading and not st.evading:
             st.reference = None  # resume the phase from where the evasion left the arm
@@ -281,7 +281,7 @@ class PlannerCore:
             StepTask(self, st, obs, q_cmd)
         Rescan(st, frozenset(m for m, x in enumerate(obs.status) if x not in ON_ITS_BAG), obs.caps)
         Retry(st, t, s.max_attempts)
-        meeting = self.strategy.IsMeeting(st.mode)
+        meeting = self.strategy.IsMeeting(st)
         if meeting and operator is not None:
             offsets = self.view.MarginOffsets(np.shape(operator.radius)[-1], True, s.d_safe, s.hand_allowance)
             operator = OperatorPrediction(operator.a, operator.b, operator.radius + offsets)
@@ -369,7 +369,7 @@ class PlannerCore:
             q_guess = np.repeat(q_cmd[None], K + 1, 0)
         held = [st.target] if st.target is not None and st.mode in _HOLDING else []
         ignore = self.waypoints.Geometries([*held, *st.removed])
-        keep_to_path = st.mode in _ON_THE_PATH and not self.strategy.IsMeeting(st.mode)
+        keep_to_path = st.mode in _ON_THE_PATH and not self.strategy.IsMeeting(st)
         config = self.mpc
         if keep_to_path or times[0] < st.open_until:
             # A stipe between the pads, or a mushroom lowered into the crate: a sideways evasion

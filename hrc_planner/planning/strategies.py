@@ -205,8 +205,13 @@ class Strategy:
     def RefreshMeeting(self, core, st: PlannerState, obs: Observation, prediction) -> None:
         """Updates the meeting time from this tick's prediction (receding horizon)."""
 
-    def IsMeeting(self, mode: Mode) -> bool:
-        return mode in self.partner_modes
+    def IsMeeting(self, st: PlannerState) -> bool:
+        """Whether the operator's hand is a partner now: a partner mode, and not the retreat
+        from a target given up (the operator took it, or the grip failed), which backs away
+        from a bystander at the full margins."""
+        if st.mode == Mode.RETREAT and st.gave_up:
+            return False
+        return st.mode in self.partner_modes
 
 
 class Independent(Strategy):

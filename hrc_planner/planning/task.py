@@ -78,6 +78,8 @@ def SetMode(st: PlannerState, mode: Mode, t: float) -> None:
     """Enters `mode`; its reference is built from the commanded state by `PhaseReference`."""
     st.mode, st.mode_start, st.reference, st.tau = mode, t, None, 0.0
     st.last_progress = t
+    if mode != Mode.RETREAT:
+        st.gave_up = False  # `GiveUp` sets it for the retreat it starts
 
 
 def LoweredCarry(core, st: PlannerState, obs: Observation, waypoints: np.ndarray,
@@ -221,6 +223,7 @@ def GiveUp(st: PlannerState, t: float, s, target: Optional[int], failed: bool, k
         st.target_plan = None
     st.meeting_time = None
     st.gripper = OPEN
+    st.gave_up = True
     SetMode(st, Mode.RETREAT, t)
 
 

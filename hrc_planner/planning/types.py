@@ -229,6 +229,9 @@ class PlannerState:
     rate: float = 1.0  # progress rate along the reference this tick (dtau/dt)
     safety: Optional[SafetyDecision] = None
     reselect: bool = False  # RETREAT may switch straight to a new target
+    # The target was given up (a conflict, a failed grip): the retreat that follows backs away
+    # from a bystander, not from a partner at a meeting point.
+    gave_up: bool = False
     lag_since: Optional[float] = None  # since when the plan has lagged its reference [s]
     # The carried mushroom as spheres in the grasp frame ((centre [3], radius [m]), ...: its cap
     # and its stipe), measured when its stipe came off; the carry's paths and the certification
