@@ -154,7 +154,9 @@ class OperatorSource(LeafSystem):
             prerequisites_of_calc=state_ticket,
         )
         self.DeclareAbstractOutputPort(
-            "operator_plan", lambda: AbstractValue.Make(op), self.CalcPlan, prerequisites_of_calc=state_ticket
+            # (allocated empty: a closure over `op` would outlive the run, see
+            # `sim.station.ReleasePythonSystems`)
+            "operator_plan", lambda: AbstractValue.Make(None), self.CalcPlan, prerequisites_of_calc=state_ticket
         )
 
     def CalcPlan(self, context, output):
@@ -232,7 +234,7 @@ class FramePositions(LeafSystem):
         self._p_BF = [f.GetFixedPoseInBodyFrame().translation().copy() for f in frames]
         self._poses = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
         self.DeclareAbstractOutputPort(
-            "positions", lambda: AbstractValue.Make(np.zeros((len(frames), 3))), self.CalcPositions,
+            "positions", lambda n=len(frames): AbstractValue.Make(np.zeros((n, 3))), self.CalcPositions,
             prerequisites_of_calc={self._poses.ticket()},
         )  # fmt: skip
 

@@ -29,7 +29,7 @@ from hrc_planner.control.operator_contact import AssessOperatorContacts
 from hrc_planner.errors import WriteBytesAtomic
 from hrc_planner.planning.types import MushroomStatus
 from hrc_planner.sim.scenario import Scenario
-from hrc_planner.sim.station import HrcStation, MakeHrcStation, OperatorGripPoint
+from hrc_planner.sim.station import HrcStation, MakeHrcStation, OperatorGripPoint, ReleasePythonSystems
 from hrc_planner.sim.conflicts import MASKING_MODES, ConflictCounter, OperatorHeadingFor, RetreatCounter, RobotCycles
 from hrc_planner.sim.delays import ResponseTimeline
 from hrc_planner.sim.sleeping import SettledMushrooms
@@ -473,10 +473,20 @@ def Simulate(
         stop: asked between steps; when it returns True the run ends there, and its metrics
             (marked complete false) cover the time reached.
     """
-    from hrc_planner.sim.replay import OVERLAY_RECORD_PERIOD_S, CompactReplayHtml, ReplayOverlay
-
     duration = scenario.simulation_duration if duration is None else float(duration)
     station = MakeHrcStation(scenario, meshcat)
+    try:
+        return _RunStation(station, scenario, duration, meshcat, record_html, progress, step, stop)
+    finally:
+        # A worker runs many of these: what the Python systems hold goes with the run.
+        ReleasePythonSystems(station.diagram)
+
+
+def _RunStation(station, scenario: Scenario, duration: float, meshcat, record_html, progress: bool, step: float,
+                stop) -> RunMetrics:  # fmt: skip
+    """`Simulate`'s loop and metrics on a built station."""
+    from hrc_planner.sim.replay import OVERLAY_RECORD_PERIOD_S, CompactReplayHtml, ReplayOverlay
+
     simulator = Simulator(station.diagram)
     simulator.set_target_realtime_rate(scenario.simulator_config.target_realtime_rate)
     simulator.Initialize()

@@ -220,6 +220,34 @@ def _OperatorConfig(scenario: Scenario):
     return dataclasses.replace(base, **changes)
 
 
+
+def _Subsystems(system):
+    """`system` and every system inside it, depth first."""
+    yield system
+    for child in getattr(system, "GetSystems", lambda: [])():
+        yield from _Subsystems(child)
+
+
+def ReleasePythonSystems(diagram) -> int:
+    """Drops what the Python-defined systems of `diagram` (any depth) hold, once it has run.
+
+    A LeafSystem subclassed in Python is never freed: its C++ side keeps the Python object
+    alive, and the callbacks it declared keep the C++ side (RobotLocomotion/drake#22515). A
+    worker that runs one closed loop after another would keep every run's planner, collision
+    checker, recordings and plant references, some hundreds of MiB a physics run. Clearing
+    their attributes leaves only the empty shells; the diagram is unusable afterwards.
+    Returns how many systems were cleared."""
+    cleared = 0
+    for system in _Subsystems(diagram):
+        if not hasattr(system, "__dict__"):
+            continue
+        if type(system).__module__.startswith("pydrake"):
+            system.__dict__.pop("_pydrake_internal_ref_cycle_peers", None)
+            continue
+        system.__dict__.clear()
+        cleared += 1
+    return cleared
+
 def MakeHrcStation(
     scenario: Scenario,
     meshcat=None,
