@@ -129,26 +129,15 @@ def _DropScene(specs, poses_at, times, duration, damage=None):
     """Free shiitake and a crate: mushroom k is set at pose poses_at(k, placed) -> (R_WM, p_WM)
     at times[k], at rest, and marked released; until then it falls freely far below, touching
     nothing. Returns the contact report and the final positions."""
+    from _plants import SapPlantWithCrate
     from pydrake.math import RigidTransform, RotationMatrix
     from pydrake.multibody.math import SpatialVelocity
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
     from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
 
     from hrc_planner.control.damage import DamageConfig, DamageMonitor
     from hrc_planner.mushroom import MakeShiitakeSdf
-    from hrc_planner.sim.workcell import MakeCrateSdf
 
-    builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap",
-                             contact_model="hydroelastic_with_fallback"), builder,
-    )  # fmt: skip
-    parser = Parser(plant)
-    (crate,) = parser.AddModelsFromString(MakeCrateSdf(CRATE, "operator_crate"), "sdf")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("operator_crate", crate),
-                     RigidTransform(np.asarray(CRATE.xyz)))  # fmt: skip
+    builder, plant, parser, crate = SapPlantWithCrate(CRATE, "operator_crate")
     bodies = []
     for spec in specs:
         (inst,) = parser.AddModelsFromString(MakeShiitakeSdf(spec), "sdf")

@@ -78,27 +78,18 @@ def test_sleep_config_rejects_non_positive_values(key):
 def test_a_sleeping_mushroom_is_out_of_the_contact_solve_and_wakes_where_it_lay():
     """A mushroom dropped into a crate settles, sleeps (its joint locked: no contact of it with the
     crate in the results, its pose held), and unlocked stays where it lay, at rest."""
+    from _plants import SapPlantWithCrate
     from pydrake.math import RigidTransform, RotationMatrix
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
     from pydrake.multibody.tree import QuaternionFloatingJoint
     from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
 
     from hrc_planner.mushroom import MakeShiitakeSdf, MushroomsConfig
     from hrc_planner.sim.placing import PlaceInCrate, RestingOrientation
-    from hrc_planner.sim.workcell import CrateConfig, MakeCrateSdf, SampleMushrooms, ShelfConfig
+    from hrc_planner.sim.workcell import CrateConfig, SampleMushrooms, ShelfConfig
 
     crate = CrateConfig(xyz=[0.0, 0.0, 0.55])
     spec = SampleMushrooms(ShelfConfig(), MushroomsConfig(count=1, seed=0))[0]
-    builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap",
-                             contact_model="hydroelastic_with_fallback"), builder,
-    )  # fmt: skip
-    parser = Parser(plant)
-    (crate_instance,) = parser.AddModelsFromString(MakeCrateSdf(crate, "crate"), "sdf")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("crate", crate_instance), RigidTransform(crate.xyz))
+    builder, plant, parser, _ = SapPlantWithCrate(crate, "crate")
     (instance,) = parser.AddModelsFromString(MakeShiitakeSdf(spec), "sdf")
     body = plant.GetBodyByName("shiitake", instance)
     joint = plant.AddJoint(QuaternionFloatingJoint("free", plant.world_frame(), body.body_frame()))
