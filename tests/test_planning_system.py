@@ -353,10 +353,15 @@ def test_the_straight_approach_is_slow_only_where_the_stipe_comes_between_the_pa
     assert first <= 1.02 and rest > 1.2, (first, rest)
 
 
-def _OneMushroomModel(stipe_length: float):
+def _OneMushroomModel(stipe_length: float, bag: bool = False):
     """The arm and one shiitake (60 mm cap) welded in front of it, stipe toward the arm's base,
-    its grip point (62 % up the stipe) in easy reach."""
+    its grip point (62 % up the stipe) in easy reach; with `bag`, a block of bag (20 x 40 x 40
+    mm) behind it, its face at the stipe's root."""
     import dataclasses
+
+    from pydrake.geometry import Box
+    from pydrake.multibody.plant import CoulombFriction
+    from pydrake.multibody.tree import SpatialInertia
 
     from hrc_planner.mushroom import MakeShiitakeSdf, MushroomSpec
 
@@ -372,10 +377,47 @@ def _OneMushroomModel(stipe_length: float):
         arm = M.AddPanda(plant, parser=parser).arm
         (instance,) = parser.AddModelsFromString(MakeShiitakeSdf(spec), "sdf")
         plant.WeldFrames(plant.world_frame(), plant.GetBodyByName("shiitake", instance).body_frame(), spec.X_WM())
+        if bag:
+            block = plant.AddRigidBody("bag", plant.AddModelInstance("bag"), SpatialInertia.SolidBoxWithMass(1.0, 0.02, 0.04, 0.04))
+            plant.RegisterCollisionGeometry(block, RigidTransform(), Box(0.02, 0.04, 0.04), "bag", CoulombFriction(0.5, 0.5))
+            plant.WeldFrames(plant.world_frame(), block.body_frame(), RigidTransform(spec.p_WStipe(0.0) - 0.01 * spec.stipe_axis_W))
         return arm
 
     model = PlanningModel(add, M.PANDA_ARM_JOINTS, M.PANDA_GRASP_FRAME, finalize_callback=M.ApplyPandaCollisionFilters)
     return model, spec
+
+
+def test_a_grasp_low_on_its_stipe_slides_up_clear_of_the_bag(monkeypatch):
+    """Where the hand at a grasp point low on the stipe comes closer to the bag than the static
+    margin (a detector's point a few millimetres low), the grasp point slides up the stipe,
+    toward the cap, by `GRASP_UP_SLIDES_M` (and no other way); without the slides no plan."""
+    from hrc_planner.planning import waypoints as W
+
+    model, spec = _OneMushroomModel(0.045, bag=True)
+    wp = W.Waypoints(model, PlannerConfig(), Q_HOME, [model.BodyGeometries(spec.name)])
+    X = spec.X_WG(0.2)  # 9 mm up the stipe
+    grasp = GraspCandidate(X, 0.024, 1.0, 0)
+
+    def plan():
+        # The IK's distance checks take the fingers as last set: as the grasp opens them.
+        model.MinDistance(Q_HOME, fingers=0.5 * grasp.opening)
+        return wp.ForMushroom(0, [grasp], Q_HOME)[0]
+
+    tp = plan()
+    assert tp is not None
+    moved = tp.X_WG.translation() - X.translation()
+    up = float(np.dot(moved, spec.stipe_axis_W))
+    assert any(up == pytest.approx(d, abs=1e-9) for d in W.GRASP_UP_SLIDES_M), up
+    assert np.linalg.norm(moved - up * spec.stipe_axis_W) < 1e-9
+    clearance = model.MinDistance(tp.descend[-1], ignore_geometries=wp.Geometries([0]), fingers=0.5 * grasp.opening)
+    assert clearance >= PlannerConfig().static_margin - 2e-4
+    # Higher up the same stipe, nothing to slide for.
+    high = GraspCandidate(spec.X_WG(0.62), 0.024, 1.0, 0)
+    model.MinDistance(Q_HOME, fingers=0.012)
+    tp_high = wp.ForMushroom(0, [high], Q_HOME)[0]
+    assert tp_high is not None and np.allclose(tp_high.X_WG.translation(), high.X_WG.translation())
+    monkeypatch.setattr(W, "GRASP_UP_SLIDES_M", ())
+    assert plan() is None
 
 
 @pytest.mark.parametrize("stipe_length, slide", [(0.02, 0.004), (0.045, 0.0)])

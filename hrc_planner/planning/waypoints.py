@@ -43,6 +43,10 @@ PAD_MARGIN = 0.001
 # clearance [m]. Stipes are 20-50 mm long, the point 62 % up: a slide that brings the pads to
 # the bag is refused by the edge checks like any other contact.
 GRASP_SLIDES_M = (0.0, 0.004, 0.008)
+# How far a grasp point may slide up its stipe, toward the cap, where the hand at the grasp
+# grazes the scene (closer than the static margin: the pads by the bag at a point low on the
+# stipe, a few millimetres of a detector's error along it) [m].
+GRASP_UP_SLIDES_M = (0.002, 0.004)
 # How far from the pre-grasp and from the pull-out's end, back along the approach axis or up,
 # the paths to and from the shelf may pass (via configurations) [m]: the straight joint-space
 # edge from the crate to a pre-grasp between the boards sweeps the hand through the bags, and a
@@ -383,24 +387,36 @@ class Waypoints:
         IK runs without collision constraints (fast); each solution is then checked against
         the planning scene, and re-solved once with a minimum-distance constraint when it
         grazes the scene. Where only the target's own cap is in the way (the pads reach up
-        under it), the grasp point slides down the stipe by `GRASP_SLIDES_M`. None when blocked.
+        under it), the grasp point slides down the stipe by `GRASP_SLIDES_M`; where the hand at
+        the grasp point grazes the scene, up by `GRASP_UP_SLIDES_M`. None when blocked.
         """
         out = X_WG.rotation().col(0) if pull_out is None else np.asarray(pull_out, dtype=float)
-        for slide in GRASP_SLIDES_M:
-            X = RigidTransform(X_WG.rotation(), X_WG.translation() - slide * out)
-            plan, under_cap = self._GraspAt(X, opening, seeds, target=target, removed=removed, free_yaw=free_yaw,
-                                            with_lift=with_lift, pull_out=pull_out)  # fmt: skip
-            if plan is not None or not under_cap:
-                return plan
-        return None
+
+        def at(slide: float):
+            X = RigidTransform(X_WG.rotation(), X_WG.translation() + slide * out)
+            return self._GraspAt(X, opening, seeds, target=target, removed=removed, free_yaw=free_yaw,
+                                 with_lift=with_lift, pull_out=pull_out)  # fmt: skip
+
+        plan, why = at(0.0)
+        slides = {"cap": [-d for d in GRASP_SLIDES_M if d > 0], "grazing": list(GRASP_UP_SLIDES_M)}.get(why, [])
+        for slide in slides:
+            if plan is not None:
+                break
+            plan, again = at(slide)
+            if again != why:  # blocked otherwise: sliding further will not help
+                break
+        return plan
 
     def _GraspAt(self, X_WG, opening, seeds, *, target, removed, free_yaw, with_lift, pull_out):
-        """`Grasp` at exactly X_WG: (the plan or None, whether only the target's clearance
-        failed)."""
+        """`Grasp` at exactly X_WG: (the plan or None, why not: "cap" where only the target's
+        clearance failed, "grazing" where the hand at the grasp stays closer to the scene than
+        the static margin from every seed, else None)."""
         s = self.settings
         model = self.model
         extra = dict(free_yaw=True, angle_tolerance=0.05) if free_yaw else {}
         ignore = self.Geometries([target, *removed])
+
+        grazed = []  # the grasp's solves that reached it but not the margin
 
         def solve(X, seed, margin=s.static_margin, **kwargs):
             kwargs = {**kwargs, **extra} if free_yaw else kwargs
@@ -413,7 +429,9 @@ class Waypoints:
             if d < -0.03:
                 return q, False
             q, ok = model.SolveIK(X, q, min_distance=margin, ignore_geometries=ignore, **kwargs)
-            return q, ok and model.MinDistance(q, ignore_geometries=ignore) >= margin - 1e-4
+            d_new = model.MinDistance(q, ignore_geometries=ignore)
+            grazed.append(d >= 0.0 or d_new >= 0.0)
+            return q, ok and d_new >= margin - 1e-4
 
         R, p, z = X_WG.rotation(), X_WG.translation(), X_WG.rotation().col(2)
         q_grasp = None
@@ -423,7 +441,7 @@ class Waypoints:
                 q_grasp = q
                 break
         if q_grasp is None:
-            return None, False
+            return None, "grazing" if any(grazed) else None
         # Back out along the approach axis; twice the static margin away from the stipe.
         descend = []
         for f in (1.0, 0.6, STIPE_SEGMENT_FRACTION, 0.0):
@@ -433,7 +451,7 @@ class Waypoints:
                 position_tolerance=0.002,
             )  # fmt: skip
             if not ok:
-                return None, False
+                return None, None
             descend.append(q)
         lift = [descend[-1]]
         if with_lift:
@@ -445,15 +463,15 @@ class Waypoints:
                                       (s.lift_distance * out + np.array([0.0, 0.0, 0.03]), 0.15)):  # fmt: skip
                 q, ok = solve(RigidTransform(R, p + offset), lift[-1], angle_tolerance=tolerance)
                 if not ok:
-                    return None, False
+                    return None, None
                 lift.append(q)
         descend = np.array(descend)
         if not self._EdgesFree(descend, np.array(lift), opening, target, removed):
-            return None, False
+            return None, None
         if not self._ClearOfTarget(descend, opening, target):
-            return None, True
+            return None, "cap"
         descend_s = self.DescendReference(descend).duration
-        return TargetPlan(descend[0], descend, np.array(lift), opening, X_WG, descend_s), False
+        return TargetPlan(descend[0], descend, np.array(lift), opening, X_WG, descend_s), None
 
     def _ByTravel(self, candidates: list) -> list:
         """Grasp candidates, the quickest first: by the estimated round trip from the hub (the
