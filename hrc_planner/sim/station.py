@@ -231,12 +231,15 @@ def _Subsystems(system):
 def ReleasePythonSystems(diagram) -> int:
     """Drops what the Python-defined systems of `diagram` (any depth) hold, once it has run.
 
-    A LeafSystem subclassed in Python is never freed: its C++ side keeps the Python object
-    alive, and the callbacks it declared keep the C++ side (RobotLocomotion/drake#22515). A
-    worker that runs one closed loop after another would keep every run's planner, collision
-    checker, recordings and plant references, some hundreds of MiB a physics run. Clearing
-    their attributes leaves only the empty shells; the diagram is unusable afterwards.
-    Returns how many systems were cleared."""
+    A LeafSystem subclassed in Python is never freed (RobotLocomotion/drake#22515): its C++
+    side keeps the Python object alive, and through pydrake's reference cycle between a
+    DiagramBuilder and every system added to it (the `_pydrake_internal_ref_cycle_peers` of
+    each), that object keeps the builder, the Diagram, its plant and SceneGraph, and whatever
+    the other systems hold. A worker that runs one closed loop after another would keep every
+    run's station, some hundreds of MiB a physics run. This clears the attributes of the
+    Python systems and the cycle's peers of Drake's own, so the diagram goes with its last
+    reference and only the empty shells stay; the diagram is unusable afterwards.
+    Returns how many Python systems were cleared."""
     cleared = 0
     for system in _Subsystems(diagram):
         if not hasattr(system, "__dict__"):
