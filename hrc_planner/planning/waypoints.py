@@ -170,6 +170,19 @@ def _Union(per_mushroom: Sequence[frozenset], mushrooms) -> frozenset:
     return out
 
 
+def _SlideAlongStipe(at: Callable, why: Optional[str]):
+    """The plan of the first slide that works, `at(slide)` -> (plan, why not) with `slide` [m]
+    along the stipe toward the cap: down the stipe by `GRASP_SLIDES_M` where the cap was in the
+    way (`why` "cap"), up it by `GRASP_UP_SLIDES_M` where the hand grazed the scene
+    ("grazing"), for as long as that stays the reason; else None."""
+    slides = {"cap": [-d for d in GRASP_SLIDES_M if d > 0], "grazing": list(GRASP_UP_SLIDES_M)}.get(why, [])
+    for slide in slides:
+        plan, again = at(slide)
+        if plan is not None or again != why:  # blocked otherwise: sliding further will not help
+            return plan
+    return None
+
+
 def _Distinct(configurations, tolerance: float = 1e-3) -> list:
     """The configurations [n] in order, each once."""
     out = []
@@ -398,19 +411,11 @@ class Waypoints:
                                  with_lift=with_lift, pull_out=pull_out)  # fmt: skip
 
         plan, why = at(0.0)
-        slides = {"cap": [-d for d in GRASP_SLIDES_M if d > 0], "grazing": list(GRASP_UP_SLIDES_M)}.get(why, [])
-        for slide in slides:
-            if plan is not None:
-                break
-            plan, again = at(slide)
-            if again != why:  # blocked otherwise: sliding further will not help
-                break
-        return plan
+        return plan if plan is not None else _SlideAlongStipe(at, why)
 
     def _GraspAt(self, X_WG, opening, seeds, *, target, removed, free_yaw, with_lift, pull_out):
         """`Grasp` at exactly X_WG: (the plan or None, why not: "cap" where only the target's
-        clearance failed, "grazing" where the hand at the grasp stays closer to the scene than
-        the static margin from every seed, else None)."""
+        clearance failed, "grazing" where the hand at the grasp kept under the static margin)."""
         s = self.settings
         model = self.model
         extra = dict(free_yaw=True, angle_tolerance=0.05) if free_yaw else {}
