@@ -220,7 +220,6 @@ def _OperatorConfig(scenario: Scenario):
     return dataclasses.replace(base, **changes)
 
 
-
 def _Subsystems(system):
     """`system` and every system inside it, depth first."""
     yield system
@@ -250,6 +249,7 @@ def ReleasePythonSystems(diagram) -> int:
         system.__dict__.clear()
         cleared += 1
     return cleared
+
 
 def MakeHrcStation(
     scenario: Scenario,
