@@ -100,6 +100,10 @@ runs:
   - name: astgcn_cmu_paper
     config: hrc_planner/motion/configs/cmu_astgcn_paper.yaml
     set: {<<: *seeds, out_dir: runs/motion/astgcn_cmu_paper_e20}
+  # 6b. the paper-size configuration with the main run's budget (60 epochs, about 2.2 CPU-hours)
+  - name: astgcn_cmu_paper_long
+    config: hrc_planner/motion/configs/cmu_astgcn_paper.yaml
+    set: {<<: *long, out_dir: runs/motion/astgcn_cmu_paper_long}
   # 7. the real-time protocol (true 25 fps, true mm) for the workcell, the main run's budget
   - name: astgcn_cmu_realtime
     config: *astgcn
