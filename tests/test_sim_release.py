@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, Gain
 
-from hrc_planner.sim.station import ReleasePythonSystems
+from hrc_planner.sim.station import ReleasePythonSystems, TrimHeap
 
 
 class Payload:
@@ -68,3 +68,14 @@ def test_simulate_releases_its_station(monkeypatch):
     monkeypatch.setattr(R, "ReleasePythonSystems", lambda d: released.append(real(d)))
     metrics = R.Simulate(SeedScenario(LoadScenario(), 0), duration=0.1, progress=False)
     assert metrics.complete and len(released) == 1 and released[0] >= 5
+
+
+def test_the_heap_is_trimmed_where_the_c_library_can():
+    import ctypes.util
+    import sys
+
+    trimmed = TrimHeap()
+    assert isinstance(trimmed, bool)
+    name = ctypes.util.find_library("c")
+    if sys.platform.startswith("linux") and name and hasattr(ctypes.CDLL(name), "malloc_trim"):
+        assert trimmed  # glibc

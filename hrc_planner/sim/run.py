@@ -12,6 +12,7 @@ cycle times and the planner's solve times.
 
 from __future__ import annotations
 
+import gc
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -29,7 +30,7 @@ from hrc_planner.control.operator_contact import AssessOperatorContacts
 from hrc_planner.errors import WriteBytesAtomic
 from hrc_planner.planning.types import MushroomStatus
 from hrc_planner.sim.scenario import Scenario
-from hrc_planner.sim.station import HrcStation, MakeHrcStation, OperatorGripPoint, ReleasePythonSystems
+from hrc_planner.sim.station import HrcStation, MakeHrcStation, OperatorGripPoint, ReleasePythonSystems, TrimHeap
 from hrc_planner.sim.conflicts import MASKING_MODES, ConflictCounter, OperatorHeadingFor, RetreatCounter, RobotCycles
 from hrc_planner.sim.delays import ResponseTimeline
 from hrc_planner.sim.sleeping import SettledMushrooms
@@ -478,8 +479,12 @@ def Simulate(
     try:
         return _RunStation(station, scenario, duration, meshcat, record_html, progress, step, stop)
     finally:
-        # A worker runs many of these: what the Python systems hold goes with the run.
+        # A worker runs many of these: what the Python systems hold goes with the run, and the
+        # heap it freed goes back to the operating system.
         ReleasePythonSystems(station.diagram)
+        del station
+        gc.collect()
+        TrimHeap()
 
 
 def _RunStation(station, scenario: Scenario, duration: float, meshcat, record_html, progress: bool, step: float,

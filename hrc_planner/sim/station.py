@@ -251,6 +251,23 @@ def ReleasePythonSystems(diagram) -> int:
     return cleared
 
 
+def TrimHeap() -> bool:
+    """Returns the C heap's free memory to the operating system (glibc's `malloc_trim`), where
+    there is one: a worker that runs one closed loop after another otherwise keeps the peak of
+    every run's freed camera frames, tensors and solver buffers in its RSS (10 s runs of
+    `learned_grasps` in one process: 926-1077 MiB untrimmed, 554-576 MiB trimmed). True when
+    trimmed."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        return bool(libc is not None and hasattr(libc, "malloc_trim") and libc.malloc_trim(0) >= 0)
+    except OSError:  # pragma: no cover - no C library to load
+        return False
+
+
 def MakeHrcStation(
     scenario: Scenario,
     meshcat=None,
