@@ -19,6 +19,7 @@ constraints which `sim.run` releases when a stipe is picked.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -257,15 +258,20 @@ def TrimHeap() -> bool:
     every run's freed camera frames, tensors and solver buffers in its RSS (10 s runs of
     `learned_grasps` in one process: 926-1077 MiB untrimmed, 554-576 MiB trimmed). True when
     trimmed."""
-    import ctypes
-    import ctypes.util
+    trim = _MallocTrim()
+    return bool(trim is not None and trim(0) >= 0)
 
-    name = ctypes.util.find_library("c")
+
+@functools.cache
+def _MallocTrim():
+    """The C library's `malloc_trim`, looked up once (from the symbols already loaded into the
+    process, where the interpreter's C library is), or None."""
+    import ctypes
+
     try:
-        libc = ctypes.CDLL(name) if name else None
-        return bool(libc is not None and hasattr(libc, "malloc_trim") and libc.malloc_trim(0) >= 0)
-    except OSError:  # pragma: no cover - no C library to load
-        return False
+        return getattr(ctypes.CDLL(None), "malloc_trim", None)
+    except OSError:  # pragma: no cover - no symbols to load
+        return None
 
 
 def MakeHrcStation(
