@@ -118,3 +118,6 @@ def test_limits_respected(arm):
     a = np.diff(result.q, 2, axis=0) / config.dt**2
     assert np.all(np.abs(v) <= 0.5 + 1e-3) and np.all(np.abs(a) <= 4.0 + 1e-2)
     assert np.all(result.q <= 1.0 + 1e-4)
+    # Timed twice: wall and the thread's CPU time, which cannot exceed the wall time by more
+    # than the clocks' resolution.
+    assert result.solve_ms > 0.0 and 0.0 < result.solve_cpu_ms <= result.solve_ms + 1.0

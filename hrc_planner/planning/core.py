@@ -291,11 +291,12 @@ class PlannerCore:
         st.diagnostics.speed_scale = 1.0 if st.safety is None else st.safety.speed_scale
         d = st.diagnostics
         d.qp_ticks += 1
-        q_guess, solve_ms = None, 0.0
+        q_guess, solve_ms, cpu_ms = None, 0.0, 0.0
         fingers = MeasuredFingers(obs)  # the QP's static rows and the gate at the same fingers
         for _ in range(1 + STATIC_RELINEARIZATIONS):
             result = self._SolveQp(st, q_cmd, v_cmd, times, rate, operator, q_guess, fingers)
             solve_ms += result.solve_ms
+            cpu_ms += result.solve_cpu_ms
             if result.status.startswith("solver") or result.status == "nan_state":
                 break
             # A plan whose operator slack is not ~0 is the QP's best effort to move away
@@ -311,7 +312,7 @@ class PlannerCore:
             # The static rows are linearised at the previous plan; where the new plan moved
             # far from it they were inexact: once more, linearised at the new plan.
             q_guess = result.q
-        d.solve_ms, d.solve_ms_total = solve_ms, d.solve_ms_total + solve_ms
+        d.solve_ms, d.solve_ms_total, d.solve_cpu_ms = solve_ms, d.solve_ms_total + solve_ms, cpu_ms
         if result.status.startswith("solver") or result.status == "nan_state":
             return self._Hold(st, t, q_cmd, v_cmd, result.status, solve_ms)
         if not verdict.certified:

@@ -97,10 +97,11 @@ class MpcResult:
     q: np.ndarray  # [K+1, n] planned knots (q[0] = q0)
     success: bool
     status: str
-    solve_ms: float
+    solve_ms: float  # wall time [ms]
     min_operator_distance: float  # predicted, linearised at the solution's knots [m]
     max_slack: float
     max_static_slack: float = 0.0  # of the static-scene rows alone [m]
+    solve_cpu_ms: float = 0.0  # the calling thread's CPU time [ms]: the solve's cost, whatever else runs
 
 
 def _Stack(rows: list, n: int) -> np.ndarray:
@@ -121,7 +122,7 @@ def SolveMpc(
         kinematics: robot sphere kinematics (needed when `problem.operator` is given).
         context: a plant context used as scratch to evaluate the kinematics at `q_guess`.
     """
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.thread_time()
     K, dt = config.knots, config.dt
     q0 = np.asarray(problem.q0, dtype=float)
     n = q0.shape[0]
@@ -239,10 +240,11 @@ def SolveMpc(
         options.SetOption(solver.solver_id(), "polishing", 1)
     result = solver.Solve(prog, None, options)
     solve_ms = 1e3 * (time.perf_counter() - start)
+    cpu_ms = 1e3 * (time.thread_time() - start_cpu)
     if not result.is_success():
         return MpcResult(
             np.repeat(q0[None], K + 1, 0), False, f"solver_{result.get_solution_result().name}",
-            solve_ms, np.nan, np.nan,
+            solve_ms, np.nan, np.nan, solve_cpu_ms=cpu_ms,
         )  # fmt: skip
     q_sol = np.vstack([q0[None], result.GetSolution(q)])
     max_slack = float(result.GetSolution(slack_vars).max()) if slack_vars is not None else 0.0
@@ -256,5 +258,6 @@ def SolveMpc(
     if slack_vars is not None and (~op).any():
         static_slack = float(result.GetSolution(slack_vars)[~op].max())
     ok = max_slack <= config.slack_tolerance
-    return MpcResult(q_sol, ok, "ok" if ok else "separation_violated", solve_ms, min_op, max_slack, static_slack)
+    return MpcResult(q_sol, ok, "ok" if ok else "separation_violated", solve_ms, min_op, max_slack, static_slack,
+                     solve_cpu_ms=cpu_ms)
 

@@ -161,7 +161,9 @@ class Diagnostics:
             of a prediction).
         time: the last tick's time [s].
         mode: the last plan's mode name; status: its status.
-        solve_ms: the last tick's QP wall time; solve_ms_total over every tick.
+        solve_ms: the last tick's QP wall time; solve_ms_total over every tick; solve_cpu_ms:
+            the last tick's QP CPU time in the planner's thread (wall time less the waits for a
+            core on a loaded machine).
         task_ms: the last tick's wall time in per-target IK; task_ms_total over every tick.
         speed_scale: the separation monitor's speed scale on the last tick.
         path_queries, path_failures: collision-free path queries so far, and those that found
@@ -177,6 +179,7 @@ class Diagnostics:
     status: str = ""
     solve_ms: float = 0.0
     solve_ms_total: float = 0.0
+    solve_cpu_ms: float = 0.0
     task_ms: float = 0.0
     task_ms_total: float = 0.0
     speed_scale: float = 1.0

@@ -68,6 +68,10 @@ class RunMetrics:
     operator_contact_peak_force_n: float = 0.0
     replan_ms_p50: Optional[float] = None
     replan_ms_p99: Optional[float] = None
+    # The same ticks' CPU time in the planner's thread: their cost without the waits for a core
+    # (beside other jobs a tick's wall time also counts the time it was not running).
+    replan_cpu_ms_p50: Optional[float] = None
+    replan_cpu_ms_p99: Optional[float] = None
     replans: int = 0
     replan_ms_total: float = 0.0  # wall time spent in the planner's QP ticks
     task_ms_total: float = 0.0  # wall time spent in per-target IK (grasp waypoints)
@@ -146,6 +150,7 @@ class WorldManager:
         self.operator_holding: Optional[int] = None
         self.n_events = 0
         self.solve_ms: list[float] = []  # the planner's QP wall time, per tick seen
+        self.solve_cpu_ms: list[float] = []  # ... and its CPU time in the planner's thread
         self._qp_ticks = 0
         self.diagnostics = None  # the planner's diagnostics at the last step
         self.min_separation = np.inf
@@ -259,6 +264,7 @@ class WorldManager:
         diag = st.planner.GetOutputPort("diagnostics").Eval(self.planner_context)
         if diag.qp_ticks > self._qp_ticks:  # a QP tick since the last step (the planner is slower)
             self.solve_ms.append(diag.solve_ms)
+            self.solve_cpu_ms.append(diag.solve_cpu_ms)
             self._qp_ticks = diag.qp_ticks
         self.diagnostics = diag
         if plan.target_id != self.last_target:
@@ -534,7 +540,7 @@ def _RunStation(station, scenario: Scenario, duration: float, meshcat, record_ht
         WriteBytesAtomic(record_html, html)
         replay, replay_bytes = str(record_html), len(html)
 
-    solve = np.asarray(world.solve_ms)
+    solve, solve_cpu = np.asarray(world.solve_ms), np.asarray(world.solve_cpu_ms)
     diag = world.diagnostics
     report = station.damage_monitor.GetOutputPort("contact_report").Eval(
         station.damage_monitor.GetMyContextFromRoot(simulator.get_context())
@@ -562,6 +568,8 @@ def _RunStation(station, scenario: Scenario, duration: float, meshcat, record_ht
         operator_contact_peak_force_n=float(max(op_forces, default=0.0)),
         replan_ms_p50=float(np.percentile(solve, 50)) if solve.size else None,
         replan_ms_p99=float(np.percentile(solve, 99)) if solve.size else None,
+        replan_cpu_ms_p50=float(np.percentile(solve_cpu, 50)) if solve_cpu.size else None,
+        replan_cpu_ms_p99=float(np.percentile(solve_cpu, 99)) if solve_cpu.size else None,
         replans=int(diag.qp_ticks) if diag is not None else 0,
         replan_ms_total=float(diag.solve_ms_total) if diag is not None else 0.0,
         task_ms_total=float(diag.task_ms_total) if diag is not None else 0.0,

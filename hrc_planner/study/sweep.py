@@ -52,7 +52,8 @@ SUMMARY_METRICS: dict[str, str] = {
     "operator_partner_wait_s": "operator_partner_wait_s",
 }
 # Metrics that depend on the machine's speed, not on the run's outcome.
-TIMING_METRICS = ("replan_ms_p50", "replan_ms_p99", "replan_ms_total", "task_ms_total", "real_time_factor", "wall_s")
+TIMING_METRICS = ("replan_ms_p50", "replan_ms_p99", "replan_cpu_ms_p50", "replan_cpu_ms_p99", "replan_ms_total",
+                  "task_ms_total", "real_time_factor", "wall_s")
 
 
 @dataclasses.dataclass(frozen=True)
