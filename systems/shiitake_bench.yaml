@@ -88,7 +88,11 @@ no_operator:
 # The learned GR-ConvNet detector reads the bag camera in place of the oracle's grasps. The
 # camera sits low in front of the robot's pedestal, looking up at the robot's half of the shelf
 # (the stipes show under the caps, and the arm at home hides little); the network reads the
-# whole 640x480 frame, where stipes 0.3-0.8 m away appear at about its training scale. Its
+# whole frame, where stipes 0.25-0.8 m away appear at about its training scale (focal 520 px),
+# each pixel normalised over the training crop's size around it. The frame, 832 x 752 px with
+# its principal point left of and above the centre, takes in both boards of the robot's half
+# (x 0.45-0.9 m): a 640 x 480 frame at the same focal showed the upper bags but cut off the
+# lower ones (the nearest, 0.25-0.35 m away, fall below and left of it). Its
 # grasps are matched to the shelf's stipes by position (hrc_planner.grasp.matching), moved into
 # the grip band along the stipe, and offered turned about the stipe from the network's approach
 # and then from straight below (the one view shows the jaws' angle, not the roll; some of these
@@ -98,10 +102,12 @@ learned_grasps:
   operator: *operator_beside_robot
   camera:
     name: bag_camera
-    width: 640
-    height: 480
+    width: 832
+    height: 752
     fps: 5.0
     focal: {y: 520.0}
+    center_x: 570.0
+    center_y: 240.0
     rgb: true
     depth: true
     z_near: 0.1

@@ -8,7 +8,7 @@ from hrc_planner.grasp.cornell import (
     CornellFormatError, default_data_dir, find_samples, read_rectangles, write_rectangles, write_sample,
 )
 from hrc_planner.grasp.dataset import (
-    crop_transform, draw_targets, flip_horizontal, inpaint_depth, prepare_frame, split_indices,
+    crop_transform, draw_targets, flip_horizontal, inpaint_depth, make_input, prepare_frame, split_indices,
 )
 from hrc_planner.grasp.post_process import PostProcessConfig, detect_rectangles, find_peaks, lift_grasp
 from hrc_planner.grasp.rectangles import GraspRectangle, angle_difference, grasp_is_correct, wrap_angle
@@ -71,6 +71,27 @@ def test_reader_writer_roundtrip_and_errors(tmp_path):
     (tmp_path / "pcd0007d.tiff").unlink()
     with pytest.raises(CornellFormatError, match="pcd0007r.png: missing depth pair"):
         find_samples(tmp_path)
+
+
+def test_full_frame_input_is_normalised_locally():
+    """A frame twice the crop's size, its left half a near surface with a 2 cm bump and its right
+    half far background: with the window, the bump reads as on a 224 px crop of the near half
+    alone, whatever the background's distance; the frame's mean would shift it by the background."""
+    depth = np.full((224, 896), 0.5, np.float32)
+    depth[100:124, 100:124] -= 0.02  # a stipe-sized bump
+    rgb = np.full((224, 896, 3), 128, np.uint8)
+    crop = make_input(rgb[:, :224], depth[:, :224], "rgbd")[3]
+    for background in (1.0, 2.5):
+        depth[:, 448:] = background
+        local = make_input(rgb, depth, "rgbd", window=224)[3]
+        # The bump against its surroundings, as on the crop (within the box filter's edge effects).
+        assert local[112, 112] - local[112, 30] == pytest.approx(crop[112, 112] - crop[112, 30], abs=1e-6)
+        assert abs(local[112, 112] - crop[112, 112]) < 2e-3
+        whole = make_input(rgb, depth, "rgbd")[3]
+        assert whole[112, 112] - crop[112, 112] < -0.2  # the background pulls the frame's mean
+    assert np.allclose(make_input(rgb, depth, "rgbd", window=224)[:3], 0.0)  # a uniform colour
+    with pytest.raises(ValueError, match="window"):
+        make_input(rgb, depth, "rgbd", window=0)
 
 
 def test_targets_and_flip():

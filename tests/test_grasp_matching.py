@@ -91,6 +91,33 @@ def test_a_grasp_outside_the_grip_band_is_moved_along_its_stipe_into_it(fraction
     assert reasons == ["angle"] and g.mushroom_id is None
 
 
+def _seen_from(view_deg, jaw_deg):
+    """A grasp on stipe 0 (at 0.6 of it) seen along a ray `view_deg` from the stipe axis, its
+    jaws turned `jaw_deg` in the image from across the stipe."""
+    s = _stipes()
+    a, p = s.axis[0], _on_stipe(0, 0.6)
+    n = np.cross(a, [1.0, 0.0, 0.0])
+    n /= np.linalg.norm(n)
+    v = np.deg2rad(view_deg)
+    z = np.cos(v) * -a + np.sin(v) * n  # from the camera to p; the camera on the cap's side
+    along = a - np.dot(a, z) * z
+    along /= np.linalg.norm(along)
+    j = np.deg2rad(jaw_deg)
+    y = np.cos(j) * np.cross(z, along) + np.sin(j) * along
+    return GraspCandidate(RigidTransform(RotationMatrix(np.column_stack([np.cross(y, z), y, z])), p), 0.02, 0.8)
+
+
+@pytest.mark.parametrize("view_deg, jaw_deg, reason", [
+    (90.0, 30.0, "matched"),  # from the side: within max_angle_deg (35)
+    (90.0, 50.0, "angle"),
+    (30.0, 50.0, "matched"),  # foreshortened to half its length: within 35 / sin(30 deg) = 70 deg
+    (30.0, 80.0, "angle"),
+    (15.0, 0.0, "end_on"),  # sin(15 deg) = 0.26 < min_side_view
+])  # fmt: skip
+def test_the_jaw_angle_check_widens_as_the_stipe_is_foreshortened(view_deg, jaw_deg, reason):
+    assert MatchGrasps([_seen_from(view_deg, jaw_deg)], _stipes())[1] == [reason]
+
+
 def test_reach_and_workspace():
     g = _detected(_on_stipe(0, 0.6))
     far = MatchConfig(reach_origin=[0.0, -1.5, 1.0], max_reach=0.8)

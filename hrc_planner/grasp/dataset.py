@@ -1,7 +1,8 @@
 """Network input pipeline and training targets, shared by real Cornell frames and rendered sets.
 
 Images are cropped to a square around a centre and resized to `size`; depth holes (NaN, <= 0)
-are in-painted; RGB is scaled to [0, 1] minus its mean, depth to clip(d - mean, -1, 1) [m].
+are in-painted; RGB is scaled to [0, 1] minus its mean, depth to clip(d - mean, -1, 1) [m] (a
+full camera frame: minus the local mean over a window of the crops' size, `make_input`).
 Targets follow GG-CNN/GR-ConvNet: quality 1 on the middle third of each rectangle's opening,
 cos 2θ, sin 2θ and opening / width_scale there, 0 elsewhere.
 """
@@ -70,14 +71,30 @@ def inpaint_depth(depth: np.ndarray) -> np.ndarray:
     return out
 
 
-def make_input(rgb: np.ndarray, depth: np.ndarray, mode: str) -> np.ndarray:
-    """rgb [S, S, 3] uint8, depth [S, S] float [m] (no holes) -> network input [C, S, S] float32."""
+def _Mean(x: np.ndarray, window: int | None):
+    """The image's mean (window None), or each pixel's mean over the `window` x `window` square
+    around it (a box filter, the borders reflected)."""
+    if window is None:
+        return x.mean()
+    return cv2.blur(x, (window, window), borderType=cv2.BORDER_REFLECT)
+
+
+def make_input(rgb: np.ndarray, depth: np.ndarray, mode: str, window: int | None = None) -> np.ndarray:
+    """rgb [H, W, 3] uint8, depth [H, W] float [m] (no holes) -> network input [C, H, W] float32.
+
+    Each channel less its mean over the image, or, with `window` [px], less its local mean over
+    the window around each pixel: a frame larger than the training crops is then normalised as
+    each of those crops was (by its own mean), whatever lies far from a pixel (the far
+    background, the robot's pedestal) in the same frame."""
+    if window is not None and window < 1:
+        raise ValueError(f"window must be >= 1 px, got {window}")
     chans = []
     if mode in ("rgbd", "rgb"):
         x = rgb.astype(np.float32) / 255.0
-        chans.extend(np.moveaxis(x - x.mean(), -1, 0))
+        chans.extend(np.moveaxis(x - _Mean(x, window), -1, 0))
     if mode in ("rgbd", "depth"):
-        chans.append(np.clip(depth - depth.mean(), -1.0, 1.0))
+        d = depth.astype(np.float32)
+        chans.append(np.clip(d - _Mean(d, window), -1.0, 1.0))
     if not chans:
         raise ValueError(f"unknown input mode {mode!r}")
     return np.stack(chans).astype(np.float32)

@@ -104,7 +104,10 @@ class GraspDetector:
         By default the network reads a centred square crop (`crop` px, default the shorter
         side) resized to `input_size`. With `full_frame` it reads the whole frame at the
         camera's own resolution (cut to multiples of 8; the network is fully convolutional),
-        for a camera whose focal length and distance show stipes at the training scale.
+        for a camera whose focal length and distance show stipes at the training scale; each
+        pixel is then normalised by the mean over the `input_size` square around it, as the
+        training crops were by theirs (not by the whole frame's mean, which the frame's size and
+        far background would shift).
         Quality is zeroed where the camera gave no depth (beyond one pixel of valid depth): a
         grasp there cannot be lifted to 3-D.
         """
@@ -118,7 +121,8 @@ class GraspDetector:
             if rgb.shape[:2] != depth.shape or min(h, w) < 32:
                 raise ValueError(f"full-frame detection needs equal RGB/depth sizes >= 32 px, got "
                                  f"{rgb.shape[:2]} and {depth.shape}")
-            x = make_input(rgb[:h, :w], inpaint_depth(depth[:h, :w]), self.config.model.input)
+            x = make_input(rgb[:h, :w], inpaint_depth(depth[:h, :w]), self.config.model.input,
+                           window=self.config.input_size)
             t, valid = CropTransform((0.0, 0.0), 1.0), valid[:h, :w]
         else:
             x, t, _ = prepare_frame(rgb, depth, self.config.model.input, self.config.input_size, crop)

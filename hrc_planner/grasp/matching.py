@@ -11,7 +11,9 @@ simulator's body poses. It then
 - validates the network's output: the point lies within `max_distance` of a stipe axis (and is
   moved along it into `grip_band` of the visible stipe, the upper middle: the pads close
   there whatever height the network chose), the image jaw axis crosses the stipe's
-  image direction within `max_angle_deg`, the stipe is not seen end-on, the point is within
+  image direction within `max_angle_deg` (divided by the sine of the angle between the camera
+  ray and the stipe: a foreshortened stipe's image has a less defined direction; at most 90
+  degrees), the stipe is not seen end-on, the point is within
   the arm's reach and the robot's workspace, and the mushroom is still on its bag;
 - completes the 3-D frame in the `GraspCandidate` convention (hrc_planner.grasp.types): one
   image gives only an in-plane jaw angle, which says that the jaws close across the stipe but
@@ -90,7 +92,8 @@ class MatchConfig:
             the band (the network found the stipe and its jaw angle; where along the stipe
             the pads close is the geometry's choice); False: it is refused ("band").
         max_angle_deg: most angle between the network's jaw axis and the normal of the
-            stipe's image direction (both in the image plane) [deg].
+            stipe's image direction (both in the image plane) for a stipe seen from the side
+            [deg]; for one seen at an angle v to its axis, max_angle_deg / sin(v) (at most 90).
         min_side_view: least sine of the angle between the camera ray and the stipe (an
             end-on stipe gives no jaw angle to check).
         min_clearance: least opening beyond the stipe diameter [m].
@@ -181,7 +184,7 @@ def MatchGrasps(grasps: Sequence[GraspCandidate], stipes: StipeGeometry, cfg: Ma
     present = np.ones(len(stipes), bool) if present is None else np.asarray(present, bool)
     work = np.ones(len(stipes), bool) if cfg.workspace is None else np.asarray(cfg.workspace, bool)
     lo, hi = cfg.grip_band
-    cos_angle = np.cos(np.deg2rad(cfg.max_angle_deg))
+    max_angle = np.deg2rad(cfg.max_angle_deg)
     for g in grasps:
         p = g.X_WG.translation()
         R = g.X_WG.rotation().matrix()
@@ -205,7 +208,10 @@ def MatchGrasps(grasps: Sequence[GraspCandidate], stipes: StipeGeometry, cfg: Ma
         a_img = a - np.dot(a, z_cam) * z_cam  # the stipe's direction in the image plane
         if reason == "matched" and np.linalg.norm(a_img) < cfg.min_side_view:
             reason = "end_on"
-        if reason == "matched" and abs(np.dot(R[:, 0], a_img / np.linalg.norm(a_img))) < cos_angle:
+        side = float(np.linalg.norm(a_img))  # the sine of the view angle: 1 seen from the side
+        # The jaw angle is checked against the stipe's image direction, the less strictly the
+        # more the stipe is foreshortened (its image shorter, its direction less defined).
+        if reason == "matched" and abs(np.dot(R[:, 0], a_img / side)) < np.cos(min(max_angle / side, 0.5 * np.pi)):
             reason = "angle"  # the network's jaws do not close across the stipe
         p_G = stipes.root[j] + s[j] * a
         if reason == "matched" and cfg.reach_origin is not None:
