@@ -117,6 +117,11 @@ def test_episodes_start_on_appearance_and_end_after_the_debounce():
         state = EpisodeStep(state, StepContacts.FromRows(rows), t, target, 0.1)
     assert state.robot_static == 3 and state.robot_static_peak_force_n == 8.0
     assert state.nontarget == 3 and state.nontarget_peak_force_n == 6.5
+    # Each episode's start is logged once, in time order, with its bodies and starting force.
+    assert state.started == (
+        (0.0, 0, ("static", 1), 5.0), (0.3, 0, ("static", 1), 3.0), (0.3, 1, ("static", 1), 1.0),
+        (0.32, 1, ("mushroom", 1), 6.0), (0.34, 0, ("mushroom", 1), 1.0), (0.6, 1, ("mushroom", 1), 4.0),
+    )  # fmt: skip
     # The pure counter on a sampled signal agrees.
     times = [0.0, 0.02, 0.04, 0.08, 0.30, 0.32]
     assert CountEpisodes(times, [True, True, False, True, True, False], 0.1) == 2
@@ -221,6 +226,8 @@ def test_a_robot_body_against_a_static_wall_is_a_static_contact_episode():
     report = _PushScene(40.0, as_finger=False, with_wall=True)
     assert report.robot_static_contacts == 1
     assert report.robot_static_peak_force_n > 36.0  # the push, and the impact on top of it
+    ((t0, robot, (kind, other), force),) = report.contact_episodes  # the one episode, logged
+    assert kind == "static" and robot != other and 0.0 < t0 < 0.25 and force > 0.0
     assert report.nontarget_mushroom_contacts == 0 and report.damage_causes == ((),)
 
 

@@ -9,7 +9,7 @@ from hrc_planner.sim.scenario import LoadScenario
 NEW_KEYS = (
     "robot_static_contacts", "robot_static_peak_force_n", "nontarget_mushroom_contacts",
     "nontarget_mushroom_peak_force_n", "margin_violations", "protective_stops", "damage_causes",
-    "peak_force_by_cause_n",
+    "peak_force_by_cause_n", "contact_episodes",
 )  # fmt: skip
 
 
@@ -30,3 +30,19 @@ def test_every_step_below_d_stop_is_a_margin_violation():
     assert len(d["damage_causes"]) == 14 and all(c == [] for c in d["damage_causes"])
     assert set(d["peak_force_by_cause_n"]) == {"grip", "collision", "landing", "pile"}
     json.dumps(d, allow_nan=False)
+
+
+def test_logged_contact_episodes_are_named_by_their_bodies():
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import SpatialInertia
+
+    from hrc_planner.sim.run import _NamedEpisodes
+
+    plant = MultibodyPlant(0.0)
+    hand = plant.AddRigidBody("panda_hand", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
+    board = plant.AddRigidBody("board_0", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
+    plant.Finalize()
+    named = _NamedEpisodes(plant, [(1.23456, int(hand.index()), ("static", int(board.index())), 6.7641)])
+    assert named == [{"t": 1.235, "robot_body": "panda_hand", "other": "static", "other_body": "board_0",
+                      "force_n": 6.764}]  # fmt: skip
+    json.dumps(named)

@@ -128,6 +128,10 @@ class Episodes:
         last_seen: {(robot index, ("static" | "mushroom", index)): the last time in contact [s]}.
         robot_static, nontarget: the episode counts.
         robot_static_peak_force_n, nontarget_peak_force_n: their largest contact forces [N].
+        started: the first `EPISODE_LOG_SIZE` episodes, (start time [s], robot index,
+            ("static" | "mushroom", index), force at the start [N]), in time order, the indices
+            per kind as the rows give them (`ContactClassifier.EpisodeBodies` makes them
+            BodyIndex): which parts touched what, and when.
     """
 
     last_seen: dict = dc.field(default_factory=dict)
@@ -135,7 +139,10 @@ class Episodes:
     robot_static_peak_force_n: float = 0.0
     nontarget: int = 0
     nontarget_peak_force_n: float = 0.0
+    started: tuple = ()
 
+
+EPISODE_LOG_SIZE = 20
 
 def EpisodeStep(state: Episodes, c: StepContacts, time: float, grip_target: Sequence[bool],
                 debounce_s: float, min_force_n: float = 0.0) -> Episodes:  # fmt: skip
@@ -163,18 +170,22 @@ def EpisodeStep(state: Episodes, c: StepContacts, time: float, grip_target: Sequ
     if not seen:
         return state
     last = dict(state.last_seen)
+    started = list(state.started)
     n_static = n_mush = 0
     peak_static, peak_mush = state.robot_static_peak_force_n, state.nontarget_peak_force_n
     for key, f in seen.items():
         new = time - last.get(key, -math.inf) > debounce_s
         last[key] = time
+        if new and len(started) < EPISODE_LOG_SIZE:
+            started.append((float(time), int(key[0]), key[1], float(f)))
         if key[1][0] == "static":
             n_static += new
             peak_static = max(peak_static, f)
         else:
             n_mush += new
             peak_mush = max(peak_mush, f)
-    return Episodes(last, state.robot_static + n_static, peak_static, state.nontarget + n_mush, peak_mush)
+    return Episodes(last, state.robot_static + n_static, peak_static, state.nontarget + n_mush, peak_mush,
+                    tuple(started))
 
 
 def CountEpisodes(times: Sequence[float], active: Sequence[bool], debounce_s: float) -> int:
@@ -237,6 +248,9 @@ class ContactClassifier:
         for k, b in enumerate(mushroom_bodies):
             self.kind[int(b)], self.index[int(b)] = MUSHROOM, k
         self.num_robot, self.num_static, self.num_mushrooms = len(robot), len(static_bodies), len(mushroom_bodies)
+        # The BodyIndex (int) of each kind's per-kind index, as the rows give it.
+        self.bodies = {ROBOT: robot, STATIC: [int(b) for b in static_bodies],
+                       MUSHROOM: [int(b) for b in mushroom_bodies]}  # fmt: skip
         self._kind, self._index = self.kind.tolist(), self.index.tolist()  # plain lists: cheap lookups
         # GeometryId -> BodyIndex for hydroelastic surfaces (only the classified bodies).
         self._geometry_body = {
@@ -244,6 +258,11 @@ class ContactClassifier:
             for b in np.flatnonzero(self.kind != OTHER)
             for g in plant.GetCollisionGeometriesForBody(plant.get_body(_BodyIndex(int(b))))
         }
+
+    def EpisodeBodies(self, started) -> tuple:
+        """`Episodes.started` with the per-kind indices as BodyIndex ints."""
+        other = {"static": self.bodies[STATIC], "mushroom": self.bodies[MUSHROOM]}
+        return tuple((t, self.bodies[ROBOT][r], (kind, other[kind][o]), f) for t, r, (kind, o), f in started)
 
     def Extract(self, contact_results) -> StepContacts:
         """The step's contacts on a mushroom, or between a robot body and a static body (one row

@@ -289,6 +289,7 @@ class DamageModel:
             robot_static_peak_force_n=ep.robot_static_peak_force_n if ep else 0.0,
             nontarget_mushroom_contacts=ep.nontarget if ep else 0,
             nontarget_mushroom_peak_force_n=ep.nontarget_peak_force_n if ep else 0.0,
+            contact_episodes=ep.started if ep else (),
         )  # fmt: skip
 
 
@@ -439,7 +440,10 @@ class DamageMonitor(LeafSystem):
         state.get_mutable_abstract_state(self._state).set_value(new)
 
     def CalcContactReport(self, context, output) -> None:
-        output.set_value(self.model.Report(context.get_abstract_state(self._state).get_value()))
+        report = self.model.Report(context.get_abstract_state(self._state).get_value())
+        if report.contact_episodes:
+            report = dc.replace(report, contact_episodes=self.classifier.EpisodeBodies(report.contact_episodes))
+        output.set_value(report)
 
     def damage_state(self, context) -> DamageState:
         return context.get_abstract_state(self._state).get_value()

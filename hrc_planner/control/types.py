@@ -64,6 +64,10 @@ class ContactReport:
             the shelf, bags, crates or pedestal, and their largest contact force [N].
         nontarget_mushroom_contacts, nontarget_mushroom_peak_force_n: the same for robot bodies
             on mushrooms other than the grip target (the planner's target or a held mushroom).
+        contact_episodes: the first of those episodes (static and mushroom), in time order:
+            (start time [s], robot BodyIndex, ("static" | "mushroom", BodyIndex), force [N]) as
+            ints (the damage monitor's output; `DamageModel.Report` alone gives the per-kind
+            indices of `Episodes.started`).
     """
 
     time: float
@@ -80,6 +84,7 @@ class ContactReport:
     robot_static_peak_force_n: float = 0.0
     nontarget_mushroom_contacts: int = 0
     nontarget_mushroom_peak_force_n: float = 0.0
+    contact_episodes: tuple = ()
 
     @property
     def num_mushrooms(self) -> int:

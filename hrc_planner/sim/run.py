@@ -113,6 +113,9 @@ class RunMetrics:
     robot_static_peak_force_n: float = 0.0
     nontarget_mushroom_contacts: int = 0  # episodes of robot geometry on a mushroom but its target
     nontarget_mushroom_peak_force_n: float = 0.0
+    # The first of those episodes, in time order: {"t", "robot_body", "other" ("static" or
+    # "mushroom"), "other_body", "force_n"} (hrc_planner.control.contacts.EPISODE_LOG_SIZE).
+    contact_episodes: list = field(default_factory=list)
     margin_violations: int = 0  # run-loop steps with the clearance to the operator below d_stop
     protective_stops: int = 0  # the planner's certification-gate stops (its diagnostics)
     damage_causes: list = field(default_factory=list)  # per mushroom: "grip", "collision", "landing", "pile"
@@ -603,12 +606,24 @@ def _RunStation(station, scenario: Scenario, duration: float, meshcat, record_ht
         robot_static_peak_force_n=round(float(report.robot_static_peak_force_n), 3),
         nontarget_mushroom_contacts=report.nontarget_mushroom_contacts,
         nontarget_mushroom_peak_force_n=round(float(report.nontarget_mushroom_peak_force_n), 3),
+        contact_episodes=_NamedEpisodes(station.plant, report.contact_episodes),
         margin_violations=int(world.margin_violations),
         protective_stops=int(getattr(diag, "protective_stops", 0)) if diag is not None else 0,
         damage_causes=[list(c) for c in report.damage_causes],
         peak_force_by_cause_n={k: round(v, 3) for k, v in report.peak_force_by_cause_n.items()},
         complete=complete,
     )
+
+
+def _NamedEpisodes(plant, started) -> list:
+    """The damage monitor's logged contact episodes with the bodies' names."""
+    from pydrake.multibody.tree import BodyIndex
+
+    def name(i: int) -> str:
+        return plant.get_body(BodyIndex(int(i))).name()
+
+    return [{"t": round(t, 3), "robot_body": name(r), "other": kind, "other_body": name(o), "force_n": round(f, 3)}
+            for t, r, (kind, o), f in started]  # fmt: skip
 
 
 def WriteRunOutputs(out_dir: Path, scenario: Scenario, metrics: RunMetrics) -> None:
