@@ -226,7 +226,12 @@ def _Worker(fn, params: dict, seed: int):
         if alarm:
             signal.alarm(0)
     wall = time.perf_counter() - t0
+    # Every kind of run ends as `Simulate` ends a physics run: collected, the freed C heap handed
+    # back, so that the RSS after a run is what the worker holds, not what the allocator kept.
     gc.collect()
+    from hrc_planner.sim.station import TrimHeap
+
+    TrimHeap()
     state.runs += 1
     record = {
         "run_id": spec.run_id, "spec": dataclasses.asdict(spec), "ok": error is None, "metrics": metrics,
