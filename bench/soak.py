@@ -189,6 +189,9 @@ def _RunKinematic(spec: SoakSpec, state) -> dict:
     }  # fmt: skip
 
 
+ALARM_REPEAT_S = 0.05  # SIGALRM's period once a run is past its timeout [s]
+
+
 def _RunTimedOut(signum, frame):
     raise TimeoutError("the run exceeded its --run-timeout-s")
 
@@ -211,20 +214,24 @@ def _Worker(fn, params: dict, seed: int):
     t0 = time.perf_counter()
     metrics, error = None, None
     try:
-        if alarm:
-            signal.signal(signal.SIGALRM, _RunTimedOut)
-            signal.alarm(max(1, math.ceil(timeout_s)))
-        if spec.kind == "physics":
-            metrics = _RunPhysics(spec)
-        elif spec.kind == "kinematic":
-            metrics = _RunKinematic(spec, state)
-        else:
-            raise ValueError(f"unknown run kind {spec.kind!r}")
-    except Exception:
+        try:
+            if alarm:
+                # Past the timeout SIGALRM comes every 50 ms: one that lands in a callback from
+                # C++ (OMPL's termination test, a collision query) is swallowed there, the next
+                # one in Python ends the run.
+                signal.signal(signal.SIGALRM, _RunTimedOut)
+                signal.setitimer(signal.ITIMER_REAL, max(float(timeout_s), 1e-3), ALARM_REPEAT_S)
+            if spec.kind == "physics":
+                metrics = _RunPhysics(spec)
+            elif spec.kind == "kinematic":
+                metrics = _RunKinematic(spec, state)
+            else:
+                raise ValueError(f"unknown run kind {spec.kind!r}")
+        finally:
+            if alarm:
+                signal.setitimer(signal.ITIMER_REAL, 0.0)
+    except Exception:  # the run's own error, or the timeout (also one pending as the timer stopped)
         error = traceback.format_exc()
-    finally:
-        if alarm:
-            signal.alarm(0)
     wall = time.perf_counter() - t0
     # Every kind of run ends as `Simulate` ends a physics run: collected, the freed C heap handed
     # back, so that the RSS after a run is what the worker holds, not what the allocator kept.
